@@ -1,0 +1,14 @@
+"""sb3-lyapunov: Lyapunov-certified safe reinforcement learning on Stable-Baselines3."""
+
+import os
+
+from sb3_lyapunov.envs import register_envs
+
+# Read version from file
+version_file = os.path.join(os.path.dirname(__file__), "version.txt")
+with open(version_file) as file_handler:
+    __version__ = file_handler.read().strip()
+
+register_envs()
+
+__all__ = ["__version__", "register_envs"]

@@ -1,0 +1,1 @@
+"""Code shared by the safe algorithms: cost extraction, edge sets, cost-aware logging and buffers."""
