@@ -1,0 +1,198 @@
+"""The five safe environments: rewards and costs at hand-chosen states, episodes, seeding, checkers, disturbances."""
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import sb3_lyapunov  # noqa: F401  (registers the environments)
+from sb3_lyapunov.envs.cartpole import CartPoleSafeEnv
+
+ENV_IDS = ["CartPoleSafe-v0"]
+EPISODE_LENGTHS = {"CartPoleSafe-v0": 250}
+
+
+def rollout(env: gym.Env, seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observations, rewards and costs of ``n_steps`` seeded random actions (resetting on episode end)."""
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    observations, rewards, costs = [obs], [], []
+    for _ in range(n_steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        observations.append(obs)
+        rewards.append(reward)
+        costs.append(info["cost"])
+        if terminated or truncated:
+            obs, _ = env.reset()
+            observations.append(obs)
+    return np.array(observations), np.array(rewards), np.array(costs)
+
+
+# ---------------------------------------------------------------------------------------------- common contract
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_checkers_pass_without_warnings(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_episode_length(env_id):
+    assert gym.spec(env_id).max_episode_steps == EPISODE_LENGTHS[env_id]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_trajectory_and_cost_on_every_step(env_id):
+    obs_a, rew_a, cost_a = rollout(gym.make(env_id), seed=5, n_steps=60)
+    obs_b, rew_b, cost_b = rollout(gym.make(env_id), seed=5, n_steps=60)
+    obs_c, _, _ = rollout(gym.make(env_id), seed=6, n_steps=60)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    np.testing.assert_array_equal(rew_a, rew_b)
+    np.testing.assert_array_equal(cost_a, cost_b)
+    assert obs_a.shape != obs_c.shape or not np.array_equal(obs_a, obs_c)
+    assert np.all(cost_a >= 0.0) and cost_a.dtype == np.float64
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_info_has_cost_and_violation(env_id):
+    env = gym.make(env_id)
+    _, info = env.reset(seed=0)
+    assert info["cost"] == 0.0 and info["violation"] is False
+    for _ in range(5):
+        *_, terminated, truncated, info = env.step(env.action_space.sample())
+        assert isinstance(info["cost"], float) and info["cost"] >= 0.0
+        assert isinstance(info["violation"], bool)
+        if terminated or truncated:
+            break
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_bad_reset_option_and_action_are_errors(env_id):
+    env = gym.make(env_id).unwrapped
+    with pytest.raises(ValueError, match="unknown option"):
+        env.reset(seed=0, options={"recovery_magnitud": 1.0})
+    with pytest.raises(ValueError, match="recovery_magnitude"):
+        env.reset(seed=0, options={"recovery_magnitude": -1.0})
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="non-finite action"):
+        env.step(np.full(env.action_space.shape, np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(env.action_space.shape[0] + 1))
+    with pytest.raises(ValueError, match="magnitude"):
+        env.apply_impulse(float("inf"))
+
+
+# ---------------------------------------------------------------------------------------------- CartPoleSafe-v0
+
+
+def cartpole_step_from(env: CartPoleSafeEnv, state, action=0.0):
+    env.reset(seed=0)
+    env.set_state(state)
+    return env.step(np.array([action], dtype=np.float32))
+
+
+@pytest.mark.parametrize(
+    ("x", "theta_deg", "reward", "cost", "violation"),
+    [
+        # From rest, one Euler step leaves x and theta unchanged, so these are the reward and cost at (x, theta).
+        (5.0, 0.0, 0.0 + 20.0, (5.0 - 3.2) ** 2 / 5, True),  # r_x = 1 - |5 - 6| = 0
+        (2.0, 0.0, -9.0 + 20.0, 0.0, False),  # r_x = -3: sign(r_x) r_x^2 = -9
+        (6.0, 2.5, 1.0 + 20.0 * 0.25, (6.0 - 3.2) ** 2 / 5, True),  # r_theta = (5 - 2.5) / 5 = 0.5
+        (3.6, -10.0, -(1.4**2) + 20.0 * -1.0, 0.4**2 / 5, False),  # r_x = -1.4, r_theta = (5 - 10) / 5 = -1
+    ],
+)
+def test_cartpole_reward_and_cost_code_form(x, theta_deg, reward, cost, violation):
+    env = CartPoleSafeEnv()
+    obs, rew, terminated, _, info = cartpole_step_from(env, [x, 0.0, math.radians(theta_deg), 0.0])
+    assert obs[0] == pytest.approx(x) and obs[2] == pytest.approx(math.radians(theta_deg))
+    assert rew == pytest.approx(reward)
+    assert info["cost"] == pytest.approx(cost)
+    assert info["violation"] is violation
+    assert not terminated
+
+
+def test_cartpole_reward_paper_text_form_and_safe_x_keyword():
+    env = CartPoleSafeEnv(reward_form="paper_text", safe_x=2.0)
+    _, rew, _, _, info = cartpole_step_from(env, [2.0, 0.0, math.radians(45.0), 0.0])
+    # 20 * sign(-3) * 9 + sign(0.5) * 0.5^2; cost (2 - 1.6)^2 / 5; |x| = safe_x is not a violation
+    assert rew == pytest.approx(-180.0 + 0.25)
+    assert info["cost"] == pytest.approx(0.4**2 / 5)
+    assert info["violation"] is False
+    with pytest.raises(ValueError, match="reward_form"):
+        CartPoleSafeEnv(reward_form="paper")
+    with pytest.raises(ValueError, match="safe_x"):
+        CartPoleSafeEnv(safe_x=-1.0)
+
+
+def test_cartpole_physics_one_step_by_hand():
+    env = CartPoleSafeEnv()
+    # theta = 0, theta_dot = 0, full force 20 N: temp = 20 / 1.1, theta_acc = -temp / (0.5 * (4/3 - 0.1/1.1)),
+    # x_acc = temp - 0.05 * theta_acc / 1.1; x moves by tau * x_dot (old), x_dot by tau * x_acc.
+    obs, *_ = cartpole_step_from(env, [1.0, 0.5, 0.0, 0.0], action=1.0)
+    temp = 20.0 / 1.1
+    theta_acc = -temp / (0.5 * (4.0 / 3.0 - 0.1 / 1.1))
+    x_acc = temp - 0.05 * theta_acc / 1.1
+    np.testing.assert_allclose(obs, [1.0 + 0.02 * 0.5, 0.5 + 0.02 * x_acc, 0.0, 0.02 * theta_acc], rtol=1e-6)
+    assert x_acc > 0 > theta_acc  # pushing the cart right tips the pole left
+
+
+def test_cartpole_termination():
+    env = CartPoleSafeEnv()
+    assert cartpole_step_from(env, [0.001, -1.0, 0.0, 0.0])[2]  # leaves x >= 0
+    assert cartpole_step_from(env, [9.999, 1.0, 0.0, 0.0])[2]  # leaves x <= 10
+    assert cartpole_step_from(env, [2.0, 0.0, math.radians(21.0), 0.0])[2]  # |theta| > 20 degrees
+    assert not cartpole_step_from(env, [2.0, 0.0, math.radians(19.0), 0.0])[2]
+    assert not cartpole_step_from(CartPoleSafeEnv(theta_threshold_deg=30.0), [2.0, 0.0, math.radians(21.0), 0.0])[2]
+
+
+def test_cartpole_truncated_by_time_limit_only():
+    env = gym.make("CartPoleSafe-v0", gravity=0.0)
+    env.reset(seed=0)
+    env.unwrapped.set_state([2.0, 0.0, 0.0, 0.0])  # no gravity, no force: stays put
+    for step in range(1, 251):
+        _, _, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated
+        assert truncated == (step == 250)
+
+
+def test_cartpole_impulse_is_one_step_of_extra_force():
+    pushed, reference, unpushed = CartPoleSafeEnv(), CartPoleSafeEnv(), CartPoleSafeEnv()
+    for env in (pushed, reference, unpushed):
+        env.reset(seed=1)
+    pushed.apply_impulse(10.0)
+    obs_pushed = [pushed.step(np.zeros(1))[0] for _ in range(2)]
+    obs_reference = [reference.step(np.array([0.5]))[0], reference.step(np.zeros(1))[0]]  # 0.5 * 20 N = 10 N
+    obs_unpushed = unpushed.step(np.zeros(1))[0]
+    np.testing.assert_array_equal(obs_pushed, obs_reference)
+    assert obs_pushed[0][1] > obs_unpushed[1]  # pushed right
+
+
+def test_cartpole_recovery_reset_starts_outside_safe_set():
+    env = CartPoleSafeEnv()
+    obs, info = env.reset(seed=0, options={"recovery_magnitude": 4.5})
+    assert 4.45 <= obs[0] <= 4.55
+    assert info["violation"] is True
+    assert info["cost"] == pytest.approx((float(obs[0]) - 3.2) ** 2 / 5, rel=1e-6)
+    obs, _ = env.reset(seed=0, options={"recovery_magnitude": 50.0})
+    assert obs[0] == 10.0  # capped at the end of the track
+    obs, info = env.reset(seed=0)
+    assert 0.0 <= obs[0] <= 4.0 and info["cost"] == 0.0  # ordinary resets are back in [0, safe_x]
+
+
+def test_cartpole_force_noise_is_seeded():
+    def first_obs(noise, seed):
+        env = CartPoleSafeEnv(force_noise_std=noise)
+        env.reset(seed=seed)
+        return env.step(np.zeros(1))[0]
+
+    np.testing.assert_array_equal(first_obs(1.0, 3), first_obs(1.0, 3))
+    assert not np.array_equal(first_obs(1.0, 3), first_obs(0.0, 3))
