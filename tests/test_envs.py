@@ -11,9 +11,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
 from sb3_lyapunov.envs.cartpole import CartPoleSafeEnv
+from sb3_lyapunov.envs.point_circle import PointCircleEnv
 
-ENV_IDS = ["CartPoleSafe-v0"]
-EPISODE_LENGTHS = {"CartPoleSafe-v0": 250}
+ENV_IDS = ["CartPoleSafe-v0", "PointCircle-v0"]
+EPISODE_LENGTHS = {"CartPoleSafe-v0": 250, "PointCircle-v0": 65}
 
 
 def rollout(env: gym.Env, seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -196,3 +197,74 @@ def test_cartpole_force_noise_is_seeded():
 
     np.testing.assert_array_equal(first_obs(1.0, 3), first_obs(1.0, 3))
     assert not np.array_equal(first_obs(1.0, 3), first_obs(0.0, 3))
+
+
+# ---------------------------------------------------------------------------------------------- PointCircle-v0
+
+
+def point_step_from(env: PointCircleEnv, qpos, action):
+    env.reset(seed=0)
+    env.set_state(np.array(qpos, dtype=np.float64), np.zeros(3))
+    return env.step(np.array(action, dtype=np.float32))
+
+
+def test_point_circle_reward_and_cost_by_hand():
+    env = PointCircleEnv()
+    # At (15, 0) heading north, full speed, no turn: moves to (15, 1), displacement (0, 1).
+    obs, reward, terminated, truncated, info = point_step_from(env, [15.0, 0.0, math.pi / 2], [1.0, 0.0])
+    np.testing.assert_allclose(obs, [15.0, 1.0, math.pi / 2, 0.0, 1.0, 0.0, 15.0, 1.0, 0.0], atol=1e-6)
+    assert reward == pytest.approx((-1.0 * 0.0 + 15.0 * 1.0) / (1.0 + abs(math.sqrt(226.0) - 15.0)))
+    assert info["cost"] == pytest.approx(15.0 - 2.4)
+    assert info["violation"] is True
+    assert not terminated and not truncated
+    # Clockwise is penalised: at (0, 15) heading east (the wrong way round), half speed.
+    _, reward, _, _, info = point_step_from(env, [0.0, 15.0, 0.0], [0.5, 0.0])
+    assert reward == pytest.approx(-15.0 * 0.5 / (1.0 + abs(math.hypot(0.5, 15.0) - 15.0)))
+    assert info["cost"] == 0.0 and info["violation"] is False
+
+
+def test_point_circle_turn_scaling_clipping_and_violation_keyword():
+    env = PointCircleEnv(violation_x=3.0)
+    # Full turn (0.25 rad) then full speed along the new heading.
+    obs, *_ = point_step_from(env, [0.0, 0.0, 0.0], [1.0, 1.0])
+    np.testing.assert_allclose(obs[:3], [math.cos(0.25), math.sin(0.25), 0.25], rtol=1e-6)
+    _, _, _, _, info = point_step_from(env, [2.7, 0.0, math.pi / 2], [0.0, 0.0])
+    assert info["cost"] == pytest.approx(0.3) and info["violation"] is False  # 2.4 < |x| <= 3
+    obs, *_ = point_step_from(env, [39.5, 0.0, 0.0], [1.0, 0.0])
+    assert obs[0] == 40.0 and obs[3] == pytest.approx(0.5)  # clipped to 40; qvel is the actual displacement
+
+
+def test_point_circle_never_terminates_and_truncates_at_65():
+    env = gym.make("PointCircle-v0")
+    env.reset(seed=0)
+    for step in range(1, 66):
+        _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        assert not terminated
+        assert truncated == (step == 65)
+    assert info["violation"] is True  # 65 m straight along x leaves the corridor
+
+
+def test_point_circle_impulse_displaces_x():
+    pushed, unpushed = PointCircleEnv(), PointCircleEnv()
+    for env in (pushed, unpushed):
+        env.reset(seed=0)
+    pushed.apply_impulse(-3.0)
+    action = np.array([0.5, 0.2], dtype=np.float32)
+    obs_pushed, obs_unpushed = pushed.step(action)[0], unpushed.step(action)[0]
+    assert obs_pushed[0] == pytest.approx(obs_unpushed[0] - 3.0)
+    assert obs_pushed[1] == pytest.approx(obs_unpushed[1])
+    # one step only: the next displacements are equal again
+    np.testing.assert_allclose(pushed.step(action)[0][3:5], unpushed.step(action)[0][3:5], rtol=1e-6)
+
+
+def test_point_circle_recovery_reset():
+    env = PointCircleEnv()
+    signs = set()
+    for seed in range(8):
+        obs, info = env.reset(seed=seed, options={"recovery_magnitude": 10.0})
+        assert abs(obs[0]) == 10.0 and -10.0 <= obs[1] <= 10.0
+        assert info["cost"] == pytest.approx(7.6) and info["violation"] is True
+        signs.add(np.sign(obs[0]))
+    assert signs == {-1.0, 1.0}
+    obs, info = env.reset(seed=0)
+    assert not obs.any() and info == {"cost": 0.0, "violation": False}
