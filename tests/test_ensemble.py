@@ -1,0 +1,285 @@
+"""Stacked critic ensembles against separate SB3 modules with the same weights."""
+
+import gymnasium as gym
+import pytest
+import torch as th
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
+from stable_baselines3.common.utils import polyak_update
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_lyapunov.common.ensemble import (
+    EnsembleContinuousCritic,
+    StackedMLP,
+    export_members,
+    fused_adam_available,
+    linear_layers,
+    load_members,
+    polyak_update_foreach,
+)
+
+OBS_DIM, ACT_DIM, BATCH = 5, 2, 32
+ATOL, RTOL = 1e-5, 1e-5
+
+
+def close(a: th.Tensor, b: th.Tensor) -> bool:
+    return th.allclose(a, b, atol=ATOL, rtol=RTOL)
+
+
+class LyapunovLike(nn.Module):
+    """Reference: hidden MLP + a wide linear head whose outputs are summed as squares (the LAC form)."""
+
+    def __init__(self, input_dim: int, net_arch: list[int]) -> None:
+        super().__init__()
+        self.net = nn.Sequential(*create_mlp(input_dim, -1, net_arch, nn.ReLU))
+        self.head = nn.Linear(net_arch[-1], net_arch[-1])
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return self.head(self.net(x)).square().sum(dim=1, keepdim=True)
+
+
+def sb3_critic(n_critics: int = 2, net_arch: list[int] | None = None) -> ContinuousCritic:
+    obs_space = gym.spaces.Box(-1, 1, (OBS_DIM,))
+    act_space = gym.spaces.Box(-1, 1, (ACT_DIM,))
+    extractor = FlattenExtractor(obs_space)
+    return ContinuousCritic(obs_space, act_space, net_arch or [16, 16], extractor, OBS_DIM, n_critics=n_critics)
+
+
+def batch(seed: int = 0) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    gen = th.Generator().manual_seed(seed)
+    return (
+        th.randn(BATCH, OBS_DIM, generator=gen),
+        th.rand(BATCH, ACT_DIM, generator=gen) * 2 - 1,
+        th.randn(BATCH, 1, generator=gen),
+    )
+
+
+def stacked_grads(stacked: StackedMLP, member: int) -> list[tuple[th.Tensor, th.Tensor]]:
+    """Gradients of one member in the nn.Linear layout."""
+    grads = []
+    for layer_index, (weight, bias) in enumerate(zip(stacked.hidden_weights, stacked.hidden_biases, strict=True)):
+        assert weight.grad is not None and bias.grad is not None, f"hidden layer {layer_index} has no gradient"
+        grads.append((weight.grad[member].t(), bias.grad[member, 0]))
+    group = next(g for g, (a, b) in enumerate(stacked.groups) if a <= member < b)
+    index = member - stacked.groups[group][0]
+    out_w, out_b = stacked.output_weights[group], stacked.output_biases[group]
+    assert out_w.grad is not None and out_b.grad is not None
+    grads.append((out_w.grad[index].t(), out_b.grad[index, 0]))
+    return grads
+
+
+def test_twin_q_outputs_losses_gradients_match_sb3() -> None:
+    th.manual_seed(0)
+    critic = sb3_critic()
+    ensemble = StackedMLP(2, OBS_DIM + ACT_DIM, [16, 16])
+    load_members(ensemble, critic.q_networks)
+    obs, actions, target = batch()
+
+    ref = critic(obs, actions)
+    ref_loss = 0.5 * sum(F.mse_loss(q, target) for q in ref)
+    ref_loss.backward()
+    out = ensemble(th.cat([obs, actions], dim=1))
+    assert out.shape == (2, BATCH, 1)
+    loss = 0.5 * F.mse_loss(out, target.unsqueeze(0).expand(2, -1, -1), reduction="none").mean(dim=(1, 2)).sum()
+    loss.backward()
+
+    for k in range(2):
+        assert close(out[k], ref[k])
+    assert close(loss, ref_loss)
+    for k, q_net in enumerate(critic.q_networks):
+        for layer, (grad_w, grad_b) in zip(linear_layers(q_net), stacked_grads(ensemble, k), strict=True):
+            assert layer.weight.grad is not None and layer.bias.grad is not None
+            assert close(grad_w, layer.weight.grad)
+            assert close(grad_b, layer.bias.grad)
+    # the loss gradient is not trivially zero
+    assert ensemble.hidden_weights[0].grad is not None and ensemble.hidden_weights[0].grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("transform", ["relu", "softplus"])
+def test_three_members_with_lyapunov_transforms(transform: str) -> None:
+    """Q1, Q2 (identity) and a non-negative third member, each compared with its own SB3-style module."""
+    th.manual_seed(1)
+    q_nets = [nn.Sequential(*create_mlp(OBS_DIM + ACT_DIM, 1, [16, 16])) for _ in range(3)]
+    ensemble = StackedMLP(3, OBS_DIM + ACT_DIM, [16, 16], output_transforms=["identity", "identity", transform])
+    load_members(ensemble, q_nets)
+    obs, actions, target = batch(1)
+    x = th.cat([obs, actions], dim=1)
+    act = F.relu if transform == "relu" else F.softplus
+    refs = [q_nets[0](x), q_nets[1](x), act(q_nets[2](x))]
+    out = ensemble(x)
+    for k in range(3):
+        assert close(out[k], refs[k])
+    assert (out[2] >= 0).all()
+    # one combined loss on disjoint members = the separate losses
+    sum(F.mse_loss(r, target) for r in refs).backward()
+    F.mse_loss(out, target.unsqueeze(0).expand(3, -1, -1), reduction="none").mean(dim=(1, 2)).sum().backward()
+    for k in range(3):
+        for layer, (grad_w, grad_b) in zip(linear_layers(q_nets[k]), stacked_grads(ensemble, k), strict=True):
+            assert close(grad_w, layer.weight.grad)
+            assert close(grad_b, layer.bias.grad)
+
+
+def test_square_sum_member_with_wide_head_matches_reference() -> None:
+    """Twin Q heads (16 -> 1) and a Lyapunov head (16 -> 16, sum of squares) in one ensemble."""
+    th.manual_seed(2)
+    q_nets = [nn.Sequential(*create_mlp(OBS_DIM + ACT_DIM, 1, [16, 16])) for _ in range(2)]
+    lyap = LyapunovLike(OBS_DIM + ACT_DIM, [16, 16])
+    ensemble = StackedMLP(
+        3, OBS_DIM + ACT_DIM, [16, 16], output_dims=[1, 1, 16], output_transforms=["identity", "identity", "square_sum"]
+    )
+    assert ensemble.groups == [(0, 2), (2, 3)]
+    load_members(ensemble, [*q_nets, lyap])
+    obs, actions, target = batch(2)
+    x = th.cat([obs, actions], dim=1)
+    out = ensemble(x)
+    refs = [q_nets[0](x), q_nets[1](x), lyap(x)]
+    for k in range(3):
+        assert close(out[k], refs[k])
+    # hand check of the square-sum output on one row
+    with th.no_grad():
+        h = lyap.net(x[:1])
+        assert th.allclose(out[2, 0, 0], (lyap.head(h) ** 2).sum(), rtol=RTOL)
+    sum(F.mse_loss(r, target) for r in refs).backward()
+    F.mse_loss(out, target.unsqueeze(0).expand(3, -1, -1), reduction="none").mean(dim=(1, 2)).sum().backward()
+    for k, module in enumerate([*q_nets, lyap]):
+        for layer, (grad_w, grad_b) in zip(linear_layers(module), stacked_grads(ensemble, k), strict=True):
+            assert close(grad_w, layer.weight.grad)
+            assert close(grad_b, layer.bias.grad)
+
+
+def test_detach_params_gives_input_gradients_only() -> None:
+    """The actor-loss path: gradients reach the actions as through SB3's critic, none reach the weights."""
+    th.manual_seed(3)
+    critic = sb3_critic()
+    ensemble = StackedMLP(2, OBS_DIM + ACT_DIM, [16, 16])
+    load_members(ensemble, critic.q_networks)
+    obs, actions, _ = batch(3)
+    actions_ref = actions.clone().requires_grad_(True)
+    actions_new = actions.clone().requires_grad_(True)
+    th.cat(critic(obs, actions_ref), dim=1).min(dim=1).values.mean().backward()
+    out = ensemble(th.cat([obs, actions_new], dim=1), detach_params=True)
+    out.min(dim=0).values.mean().backward()
+    assert actions_ref.grad is not None and actions_new.grad is not None
+    assert close(actions_new.grad, actions_ref.grad)
+    assert actions_new.grad.abs().sum() > 0
+    assert all(p.grad is None for p in ensemble.parameters())
+
+
+def test_per_member_inputs() -> None:
+    th.manual_seed(4)
+    nets = [nn.Sequential(*create_mlp(OBS_DIM, 1, [8])) for _ in range(3)]
+    ensemble = StackedMLP(3, OBS_DIM, [8])
+    load_members(ensemble, nets)
+    inputs = th.randn(3, BATCH, OBS_DIM)
+    out = ensemble(inputs)
+    for k in range(3):
+        assert close(out[k], nets[k](inputs[k]))
+
+
+def test_ensemble_continuous_critic_stands_in_for_sb3() -> None:
+    th.manual_seed(5)
+    critic = sb3_critic()
+    ens = EnsembleContinuousCritic(
+        critic.observation_space, critic.action_space, [16, 16], FlattenExtractor(critic.observation_space), OBS_DIM
+    )
+    load_members(ens.q_net, critic.q_networks)
+    obs, actions, _ = batch(5)
+    ref, out = critic(obs, actions), ens(obs, actions)
+    assert isinstance(out, tuple) and len(out) == 2
+    for a, b in zip(out, ref, strict=True):
+        assert a.shape == (BATCH, 1)
+        assert close(a, b)
+    assert close(ens.q1_forward(obs, actions), critic.q1_forward(obs, actions))
+    assert close(ens.forward_stacked(obs, actions), th.stack(ref))
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_sac_critic_update_matches_separate_modules(fused: bool) -> None:
+    """Three SAC critic steps (loss, backward, Adam) on the stacked and on the SB3 critic give the same weights."""
+    if fused and not fused_adam_available("cpu"):
+        pytest.skip("fused Adam not available on CPU with this torch")
+    th.manual_seed(6)
+    critic = sb3_critic()
+    ens = EnsembleContinuousCritic(
+        critic.observation_space, critic.action_space, [16, 16], FlattenExtractor(critic.observation_space), OBS_DIM
+    )
+    load_members(ens.q_net, critic.q_networks)
+    opt_ref = th.optim.Adam(critic.parameters(), lr=1e-2)
+    opt_ens = th.optim.Adam(ens.parameters(), lr=1e-2, fused=fused)
+    for step in range(3):
+        obs, actions, target = batch(10 + step)
+        opt_ref.zero_grad()
+        (0.5 * sum(F.mse_loss(q, target) for q in critic(obs, actions))).backward()
+        opt_ref.step()
+        opt_ens.zero_grad()
+        (0.5 * sum(F.mse_loss(q, target) for q in ens(obs, actions))).backward()
+        opt_ens.step()
+    check = sb3_critic()
+    export_members(ens.q_net, check.q_networks)
+    moved = False
+    for p_ref, p_ens, p_init in zip(critic.parameters(), check.parameters(), sb3_critic().parameters(), strict=True):
+        assert th.allclose(p_ref, p_ens, atol=1e-5, rtol=1e-4)
+        moved = moved or not th.equal(p_ref, p_init)
+    assert moved
+
+
+def test_load_export_round_trip_and_views() -> None:
+    th.manual_seed(7)
+    critic = sb3_critic(n_critics=3)
+    ensemble = StackedMLP(3, OBS_DIM + ACT_DIM, [16, 16])
+    load_members(ensemble, critic.q_networks)
+    for k, q_net in enumerate(critic.q_networks):
+        for layer, (weight, bias) in zip(linear_layers(q_net), ensemble.layer_parameters(k), strict=True):
+            assert th.equal(layer.weight, weight) and th.equal(layer.bias, bias)
+    other = sb3_critic(n_critics=3)
+    export_members(ensemble, other.q_networks)
+    for a, b in zip(critic.parameters(), other.parameters(), strict=True):
+        assert th.equal(a, b)
+
+
+def test_polyak_update_foreach_equals_sb3_bitwise() -> None:
+    th.manual_seed(8)
+    source, target_ref = sb3_critic(), sb3_critic()
+    target_new = sb3_critic()
+    target_new.load_state_dict(target_ref.state_dict())
+    for tau in (0.005, 0.3, 1.0):
+        polyak_update(source.parameters(), target_ref.parameters(), tau)
+        polyak_update_foreach(source.parameters(), target_new.parameters(), tau)
+        for a, b in zip(target_ref.parameters(), target_new.parameters(), strict=True):
+            assert th.equal(a, b)
+    # tau = 1 copied the source exactly
+    for a, b in zip(source.parameters(), target_new.parameters(), strict=True):
+        assert th.equal(a, b)
+    # stacked parameters: a hand-computed value
+    src, tgt = [th.full((2, 3, 4), 2.0)], [th.zeros(2, 3, 4)]
+    polyak_update_foreach(src, tgt, 0.25)
+    assert th.allclose(tgt[0], th.full((2, 3, 4), 0.5))
+
+
+def test_bad_inputs_are_clear_errors() -> None:
+    with pytest.raises(ValueError, match="n_members"):
+        StackedMLP(0, 4, [8])
+    with pytest.raises(ValueError, match="output transform"):
+        StackedMLP(2, 4, [8], output_transforms=["identity", "tanh"])
+    with pytest.raises(ValueError, match="output dim of 1"):
+        StackedMLP(1, 4, [8], output_dims=[3])
+    with pytest.raises(ValueError, match="one entry per member"):
+        StackedMLP(2, 4, [8], output_dims=[1])
+    ensemble = StackedMLP(2, 4, [8])
+    with pytest.raises(ValueError, match=r"inputs must have shape"):
+        ensemble(th.zeros(5, 3))
+    with pytest.raises(ValueError, match=r"inputs must have shape"):
+        ensemble(th.zeros(3, 5, 4))
+    with pytest.raises(ValueError, match="expected 2 member MLPs"):
+        load_members(ensemble, [nn.Sequential(nn.Linear(4, 8), nn.ReLU(), nn.Linear(8, 1))])
+    with pytest.raises(ValueError, match="do not match"):
+        load_members(ensemble, [nn.Sequential(nn.Linear(4, 9), nn.ReLU(), nn.Linear(9, 1))] * 2)
+    with pytest.raises(IndexError, match="out of range"):
+        ensemble.layer_parameters(2)
+    with pytest.raises(ValueError, match="tau"):
+        polyak_update_foreach([th.zeros(1)], [th.zeros(1)], 1.5)
+    with pytest.raises(ValueError, match="shape"):
+        polyak_update_foreach([th.zeros(2)], [th.zeros(3)], 0.5)
+    with pytest.raises(ValueError, match="length"):
+        polyak_update_foreach([th.zeros(2)], [], 0.5)
