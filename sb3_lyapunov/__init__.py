@@ -3,6 +3,8 @@
 import os
 
 from sb3_lyapunov.envs import register_envs
+from sb3_lyapunov.lsac import LSAC
+from sb3_lyapunov.ssac import SSAC
 
 # Read version from file
 version_file = os.path.join(os.path.dirname(__file__), "version.txt")
@@ -11,4 +13,4 @@ with open(version_file) as file_handler:
 
 register_envs()
 
-__all__ = ["__version__", "register_envs"]
+__all__ = ["LSAC", "SSAC", "__version__", "register_envs"]

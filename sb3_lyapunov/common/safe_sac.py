@@ -1,0 +1,391 @@
+"""What LSAC and SSAC share: SAC with a cost-aware replay buffer, a separate actor learning rate and a multiplier.
+
+:class:`SafeSAC` is an SB3 :class:`~stable_baselines3.SAC` whose replay buffer is a
+:class:`~sb3_lyapunov.common.replay_buffers.CostReplayBuffer`, whose actor has its own learning rate
+(``actor_learning_rate``; SAC's ``learning_rate`` stays the rate of the critic and of the entropy
+coefficient), with a :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier` and the steps of
+SAC's update as helpers. Subclasses write ``train()`` from these helpers and add their safety term.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import pathlib
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import polyak_update, update_learning_rate
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_lyapunov.common.cost import reset_costs, vec_env_name
+from sb3_lyapunov.common.edge import check_eta
+from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
+from sb3_lyapunov.common.logging import CostLoggingMixin
+from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
+
+
+@contextmanager
+def frozen(parameters: Iterable[nn.Parameter]) -> Iterator[None]:
+    """
+    Within the block, the parameters do not require gradients (a loss built there leaves them untouched).
+
+    :param parameters: Parameters to freeze.
+    """
+    params = list(parameters)
+    flags = [param.requires_grad for param in params]
+    for param in params:
+        param.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for param, flag in zip(params, flags, strict=True):
+            param.requires_grad_(flag)
+
+
+def _schedule(value: float | Schedule) -> Schedule:
+    """
+    :param value: A constant or a schedule of the remaining progress.
+    :return: The schedule, returning floats.
+    """
+    try:  # SB3 >= 2.6
+        from stable_baselines3.common.utils import FloatSchedule
+
+        return FloatSchedule(value)
+    except ImportError:  # pragma: no cover - older SB3
+        from stable_baselines3.common.utils import get_schedule_fn
+
+        return get_schedule_fn(value)
+
+
+def _check_positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value}")
+    return value
+
+
+def _check_learning_rate(name: str, value: float | Schedule) -> float | Schedule:
+    if callable(value):
+        return value
+    return _check_positive(name, value)
+
+
+class SafeSAC(CostLoggingMixin, SAC):
+    """
+    Base of LSAC and SSAC (not meant to be used directly). Arguments as :class:`~stable_baselines3.SAC`, plus:
+
+    :param actor_learning_rate: Learning rate (or schedule) of the actor; ``learning_rate`` is the critic's.
+    :param eta: Edge-set threshold of the replay buffer's edge flags (a state is in Delta when ``c > eta``).
+    :param lambda_init: Initial Lagrange multiplier.
+    :param lambda_learning_rate: Learning rate of the multiplier.
+    :param lambda_max: Upper bound of the multiplier.
+    """
+
+    replay_buffer: CostReplayBuffer  # type: ignore[assignment]
+    lagrange: BoundedLagrangeMultiplier
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        actor_learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: Any = None,
+        replay_buffer_class: type[CostReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        ent_coef: str | float = "auto",
+        target_update_interval: int = 1,
+        target_entropy: str | float = "auto",
+        eta: float = 0.0,
+        lambda_init: float = 0.8,
+        lambda_learning_rate: float = 3e-4,
+        lambda_max: float = 80.0,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        use_sde_at_warmup: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        name = type(self).__name__
+        if n_steps != 1:
+            raise ValueError(f"{name} does not support n-step returns (n_steps={n_steps}); use n_steps=1.")
+        if optimize_memory_usage:
+            raise ValueError(f"{name} does not support optimize_memory_usage=True (the edge buffer needs next observations).")
+        if replay_buffer_class is not None and not (
+            isinstance(replay_buffer_class, type) and issubclass(replay_buffer_class, CostReplayBuffer)
+        ):
+            raise TypeError(
+                f"{name} needs a cost-aware replay buffer: replay_buffer_class must be a subclass of "
+                f"sb3_lyapunov.common.replay_buffers.CostReplayBuffer, got {replay_buffer_class!r}"
+            )
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            ent_coef=ent_coef,
+            target_update_interval=target_update_interval,
+            target_entropy=target_entropy,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            use_sde_at_warmup=use_sde_at_warmup,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.actor_learning_rate = _check_learning_rate("actor_learning_rate", actor_learning_rate)
+        self.eta = check_eta(eta)
+        self.lambda_max = _check_positive("lambda_max", lambda_max)
+        self.lambda_learning_rate = _check_positive("lambda_learning_rate", lambda_learning_rate)
+        self.lambda_init = float(lambda_init)
+        if not math.isfinite(self.lambda_init) or not 0.0 <= self.lambda_init <= self.lambda_max:
+            raise ValueError(f"lambda_init must be in [0, lambda_max={self.lambda_max}], got {lambda_init}")
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if isinstance(self.observation_space, spaces.Dict):
+            raise ValueError(f"{type(self).__name__} does not support Dict observation spaces yet (use MlpPolicy on Box).")
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = CostReplayBuffer
+        kwargs = dict(self.replay_buffer_kwargs)
+        if "eta" in kwargs and float(kwargs["eta"]) != self.eta:
+            raise ValueError(f"replay_buffer_kwargs['eta']={kwargs['eta']} differs from eta={self.eta}; set eta only.")
+        kwargs.update(eta=self.eta, env_name=vec_env_name(self.env))
+        self.replay_buffer_kwargs = kwargs
+        super()._setup_model()
+        self.actor_lr_schedule = _schedule(self.actor_learning_rate)
+        update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1))
+        self.lagrange = BoundedLagrangeMultiplier(
+            self.lambda_init, self.lambda_max, self.lambda_learning_rate, device=self.device
+        )
+        self._critic_params = [param for group in self.critic.optimizer.param_groups for param in group["params"]]
+
+    # --- episode boundaries: the edge flag of an episode's first state comes from reset's cost ---
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, Any]:
+        resets_env = reset_num_timesteps or self._last_obs is None
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if resets_env:
+            assert self.env is not None
+            # Episodes cut by this reset end here (as truncations); the new ones start from reset's cost.
+            # (``unwrapped``: VecEnvWrappers such as VecNormalize keep their own, empty, ``reset_infos``.)
+            self.replay_buffer.end_episodes()
+            self.replay_buffer.start_episodes(reset_costs(self.env.unwrapped))
+        return result
+
+    def _store_transition(
+        self,
+        replay_buffer: Any,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if np.any(dones):
+            assert self.env is not None
+            replay_buffer.start_episodes(reset_costs(self.env.unwrapped), dones)
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """
+        Load a replay buffer saved with ``save_replay_buffer`` (costs and edge buffer included).
+
+        :param path: Path to the pickled replay buffer.
+        :param truncate_last_traj: As SB3 (only used with HER).
+        :raises TypeError: If the buffer is not a :class:`CostReplayBuffer`.
+        :raises ValueError: If its ``eta`` differs from the model's.
+        """
+        super().load_replay_buffer(path, truncate_last_traj)
+        if not isinstance(self.replay_buffer, CostReplayBuffer):
+            raise TypeError(
+                f"{type(self).__name__} needs a CostReplayBuffer, the file holds a {type(self.replay_buffer).__name__}"
+            )
+        if self.replay_buffer.eta != self.eta:
+            raise ValueError(f"The loaded replay buffer has eta={self.replay_buffer.eta}, the model eta={self.eta}.")
+
+    # --- the steps of SAC's update ---
+
+    def _start_train(self, extra_optimizers: list[th.optim.Optimizer]) -> None:
+        """
+        Training mode and learning rates (critic, entropy and ``extra_optimizers`` at ``learning_rate``; actor).
+
+        :param extra_optimizers: Further optimizers that follow SAC's ``learning_rate``.
+        """
+        self.policy.set_training_mode(True)
+        optimizers = [self.critic.optimizer, *extra_optimizers]
+        if self.ent_coef_optimizer is not None:
+            optimizers.append(self.ent_coef_optimizer)
+        self._update_learning_rate(optimizers)
+        actor_lr = self.actor_lr_schedule(self._current_progress_remaining)
+        update_learning_rate(self.actor.optimizer, actor_lr)
+        self.logger.record("train/actor_learning_rate", actor_lr)
+
+    def _entropy_step(self, log_prob: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """
+        SAC's entropy-coefficient update.
+
+        :param log_prob: Log-probabilities of the actor's actions on the replay minibatch, shape ``(batch, 1)``.
+        :return: The coefficient to use in this step (detached) and its loss (``None`` when it is fixed).
+        """
+        if self.ent_coef_optimizer is None or self.log_ent_coef is None:
+            return self.ent_coef_tensor, None
+        ent_coef = th.exp(self.log_ent_coef.detach())
+        assert isinstance(self.target_entropy, float)
+        ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+        self.ent_coef_optimizer.zero_grad()
+        ent_coef_loss.backward()
+        self.ent_coef_optimizer.step()
+        return ent_coef, ent_coef_loss.detach()
+
+    def _critic_step(
+        self,
+        observations: th.Tensor,
+        actions: th.Tensor,
+        next_observations: th.Tensor,
+        rewards: th.Tensor,
+        dones: th.Tensor,
+        next_actions: th.Tensor,
+        next_log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+    ) -> th.Tensor:
+        """
+        SAC's twin-critic TD update.
+
+        :param observations: ``s``.
+        :param actions: ``a`` from the buffer.
+        :param next_observations: ``s'``.
+        :param rewards: ``r``, shape ``(batch, 1)``.
+        :param dones: Terminations (not timeouts), shape ``(batch, 1)``.
+        :param next_actions: ``a' ~ pi(s')``.
+        :param next_log_prob: ``log pi(a'|s')``.
+        :param ent_coef: Entropy coefficient.
+        :return: The critic loss (detached).
+        """
+        with th.no_grad():
+            next_q_values = th.cat(self.critic_target(next_observations, next_actions), dim=1)
+            next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
+            next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
+            target_q_values = rewards + (1 - dones) * self.gamma * next_q_values
+        current_q_values = self.critic(observations, actions)
+        critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
+        assert isinstance(critic_loss, th.Tensor)
+        self.critic.optimizer.zero_grad()
+        critic_loss.backward()
+        self.critic.optimizer.step()
+        return critic_loss.detach()
+
+    def _sac_actor_loss(
+        self, observations: th.Tensor, actions_pi: th.Tensor, log_prob: th.Tensor, ent_coef: th.Tensor
+    ) -> th.Tensor:
+        """
+        SAC's actor loss ``mean(alpha * log pi - min(Q1, Q2))``; the critic's parameters get no gradient from it.
+
+        :param observations: ``s`` of the replay minibatch.
+        :param actions_pi: ``a ~ pi(s)`` (with gradient into the actor).
+        :param log_prob: ``log pi(a|s)``, shape ``(batch, 1)``.
+        :param ent_coef: Entropy coefficient.
+        :return: The loss.
+        """
+        with frozen(self._critic_params):
+            q_values_pi = th.cat(self.critic(observations, actions_pi), dim=1)
+        min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
+        return (ent_coef * log_prob - min_qf_pi).mean()
+
+    def _actor_step(self, actor_loss: th.Tensor) -> None:
+        """
+        :param actor_loss: The actor's loss, minimised with the actor's optimizer.
+        """
+        self.actor.optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor.optimizer.step()
+
+    def _update_targets(self, gradient_step: int, extra: list[tuple[nn.Module, nn.Module]]) -> None:
+        """
+        Polyak updates of SAC's critic target and of the ``extra`` ``(network, target)`` pairs.
+
+        :param gradient_step: Index of the gradient step in this ``train()`` call.
+        :param extra: Further networks and their targets.
+        """
+        if gradient_step % self.target_update_interval == 0:
+            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+            for net, target in extra:
+                polyak_update(net.parameters(), target.parameters(), self.tau)
+
+    def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
+        """
+        Record the mean of each non-empty list of scalar tensors, with one host transfer for all of them.
+
+        :param values: Log key -> tensors collected over the gradient steps.
+        """
+        keys = [key for key, tensors in values.items() if tensors]
+        if keys:
+            means = th.stack([th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]).cpu().tolist()
+            for key, mean in zip(keys, means, strict=True):
+                self.logger.record(key, mean)
+
+    def _expectation_over_policy(
+        self, fn: Callable[[th.Tensor, int], th.Tensor], observation: np.ndarray, n_action_samples: int
+    ) -> np.ndarray:
+        if isinstance(n_action_samples, bool) or not isinstance(n_action_samples, (int, np.integer)) or n_action_samples < 1:
+            raise ValueError(f"n_action_samples must be an integer >= 1, got {n_action_samples!r}")
+        self.policy.set_training_mode(False)
+        obs_tensor, _ = self.policy.obs_to_tensor(observation)
+        with th.no_grad():
+            values = fn(obs_tensor, int(n_action_samples))  # type: ignore[arg-type]
+        return values.cpu().numpy()
+
+    # --- save / load ---
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "lagrange", "_critic_params"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        return [*state_dicts, "lagrange", "lagrange.optimizer"], variables

@@ -1,0 +1,364 @@
+"""Lyapunov-based Safe Actor-Critic (LSAC), Algorithm 1 of the paper, on top of SB3's SAC."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import update_learning_rate
+from torch.nn import functional as F
+
+from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
+from sb3_lyapunov.common.safe_sac import SafeSAC, _check_learning_rate, _check_positive, _schedule, frozen
+from sb3_lyapunov.lsac.policies import LYAPUNOV_OUTPUTS, LSACPolicy, LyapunovCritic, MlpPolicy
+
+SelfLSAC = TypeVar("SelfLSAC", bound="LSAC")
+
+LYAPUNOV_CANDIDATES = ("value", "cost")
+
+
+class LSAC(SafeSAC):
+    """
+    Lyapunov-based Safe Actor-Critic (LSAC): SAC whose actor also makes a learned Lyapunov critic decrease
+    on the edge set, which gives the closed loop a uniformly-ultimately-bounded cost (Theorem 1 of the paper).
+
+    A Lyapunov critic ``L_c(s, a) >= 0`` is fitted by least squares, on minibatches of the whole replay
+    buffer, to the candidate's target: ``"value"``: ``c + gamma * (1 - done) * L'_c(s', a')`` with
+    ``a' ~ pi(s')`` (the same sample as the Q target) and ``L'_c`` a Polyak (``tau``) copy;
+    ``"cost"``: ``c`` (no target network). On a minibatch of the edge buffer D_Delta (the transitions of
+    each episode up to its last state with cost ``> eta``) the decrease
+    ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` is added to SAC's actor loss with
+    weight ``lambda``; its gradient reaches the actor only. ``lambda`` rises by gradient ascent while
+    ``Delta L > 0`` and is clamped to ``[0, lambda_max]``. Until D_Delta holds ``edge_batch_size``
+    transitions, the actor steps as plain SAC and ``lambda`` stays frozen.
+
+    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"square"`` (sum of squares of the last
+    layer, as in the authors' LAC code) was chosen by measurement (``docs/lsac.md``): fitted to the
+    CartPoleSafe-v0 cost, whose target is 0 on most transitions, the ``"relu"`` output of the paper's text
+    goes dead (zero output and zero gradient) on most inputs, including edge states whose target is
+    positive, and stops learning there, while ``"square"`` keeps a gradient wherever its value is wrong.
+
+    Hyperparameters of the paper (Table 1): actor lr 1e-4, critic and Lyapunov lr 3e-4, batch 256 for both
+    buffers, tau 0.005, gamma 0.99; candidate, ``alpha3`` and target entropy per task.
+
+    :param policy: The policy model (``"MlpPolicy"`` or an :class:`~sb3_lyapunov.lsac.policies.LSACPolicy` class).
+    :param env: The environment (must report ``info["cost"]``), or its registered id.
+    :param learning_rate: Learning rate (or schedule) of the Q critic and of the entropy coefficient.
+    :param actor_learning_rate: Learning rate (or schedule) of the actor.
+    :param lyapunov_learning_rate: Learning rate (or schedule) of the Lyapunov critic.
+    :param buffer_size: Replay buffer size.
+    :param learning_starts: Number of steps of random actions before learning starts.
+    :param batch_size: Minibatch size from the replay buffer.
+    :param edge_batch_size: Minibatch size from the edge buffer (``None``: ``batch_size``).
+    :param tau: Polyak coefficient of the target networks.
+    :param gamma: Discount factor (of the reward and of the ``"value"`` Lyapunov target).
+    :param train_freq: Update the model every ``train_freq`` steps (or ``(n, "episode")``).
+    :param gradient_steps: Gradient steps per rollout (``-1``: as many as environment steps).
+    :param action_noise: Action noise for exploration.
+    :param replay_buffer_class: A :class:`~sb3_lyapunov.common.replay_buffers.CostReplayBuffer` subclass (``None``: it).
+    :param replay_buffer_kwargs: Keyword arguments of the replay buffer.
+    :param optimize_memory_usage: Not supported (must be ``False``).
+    :param n_steps: Not supported (must be ``1``).
+    :param ent_coef: Entropy coefficient (``"auto"`` to learn it, as SAC).
+    :param target_update_interval: Update the target networks every this many gradient steps.
+    :param target_entropy: Target entropy when learning ``ent_coef`` (``"auto"``: ``-dim(A)``).
+    :param lyapunov_candidate: ``"value"`` or ``"cost"``.
+    :param lyapunov_output: ``"square"`` (default), ``"relu"`` or ``"softplus"`` (see :class:`LyapunovCritic`).
+    :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
+    :param eta: Edge threshold ``eta >= 0``: a state is in Delta when its cost is ``> eta``.
+    :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
+    :param lambda_learning_rate: Learning rate of the multiplier (Adam).
+    :param lambda_max: Upper bound of the multiplier (80, as the authors).
+    :param use_sde: Whether to use generalized State Dependent Exploration.
+    :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
+    :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
+    :param stats_window_size: Number of episodes averaged in the rollout logs.
+    :param tensorboard_log: The log location for tensorboard (``None``: no logging).
+    :param policy_kwargs: Additional arguments of the policy (e.g. ``net_arch``, ``lyapunov_net_arch``).
+    :param verbose: Verbosity level.
+    :param seed: Seed of the pseudo random generators.
+    :param device: Device (cpu, cuda, ...) on which the code should be run (``"auto"``: SB3's choice).
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: LSACPolicy
+    lyapunov: LyapunovCritic
+    lyapunov_target: LyapunovCritic | None
+
+    def __init__(
+        self,
+        policy: str | type[LSACPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        actor_learning_rate: float | Schedule = 1e-4,
+        lyapunov_learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        edge_batch_size: int | None = None,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[CostReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        ent_coef: str | float = "auto",
+        target_update_interval: int = 1,
+        target_entropy: str | float = "auto",
+        lyapunov_candidate: str = "value",
+        lyapunov_output: str = "square",
+        alpha3: float = 1.0,
+        eta: float = 0.0,
+        lambda_init: float = 0.8,
+        lambda_learning_rate: float = 3e-4,
+        lambda_max: float = 80.0,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        use_sde_at_warmup: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if lyapunov_candidate not in LYAPUNOV_CANDIDATES:
+            raise ValueError(f"lyapunov_candidate must be one of {LYAPUNOV_CANDIDATES}, got {lyapunov_candidate!r}")
+        if lyapunov_output not in LYAPUNOV_OUTPUTS:
+            raise ValueError(f"lyapunov_output must be one of {LYAPUNOV_OUTPUTS}, got {lyapunov_output!r}")
+        if edge_batch_size is not None and (
+            isinstance(edge_batch_size, bool) or not isinstance(edge_batch_size, (int, np.integer)) or edge_batch_size < 1
+        ):
+            raise ValueError(f"edge_batch_size must be an integer >= 1 (or None for batch_size), got {edge_batch_size!r}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            actor_learning_rate=actor_learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            ent_coef=ent_coef,
+            target_update_interval=target_update_interval,
+            target_entropy=target_entropy,
+            eta=eta,
+            lambda_init=lambda_init,
+            lambda_learning_rate=lambda_learning_rate,
+            lambda_max=lambda_max,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            use_sde_at_warmup=use_sde_at_warmup,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.lyapunov_learning_rate = _check_learning_rate("lyapunov_learning_rate", lyapunov_learning_rate)
+        self.edge_batch_size = None if edge_batch_size is None else int(edge_batch_size)
+        self.lyapunov_candidate = lyapunov_candidate
+        self.lyapunov_output = lyapunov_output
+        self.alpha3 = _check_positive("alpha3", alpha3)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        settings = {"lyapunov_output": self.lyapunov_output, "use_lyapunov_target": self.lyapunov_candidate == "value"}
+        for key, value in settings.items():
+            if key in self.policy_kwargs and self.policy_kwargs[key] != value:
+                raise ValueError(
+                    f"policy_kwargs[{key!r}]={self.policy_kwargs[key]!r} contradicts the LSAC setting {value!r} "
+                    "(set lyapunov_output / lyapunov_candidate on LSAC, not in policy_kwargs)."
+                )
+        self.policy_kwargs = {**self.policy_kwargs, **settings}
+        super()._setup_model()
+        self.lyapunov_lr_schedule = _schedule(self.lyapunov_learning_rate)
+        update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(1))
+
+    def _create_aliases(self) -> None:
+        super()._create_aliases()
+        self.lyapunov = self.policy.lyapunov
+        self.lyapunov_target = self.policy.lyapunov_target
+
+    @property
+    def effective_edge_batch_size(self) -> int:
+        """Minibatch size from the edge buffer (``edge_batch_size``, or ``batch_size`` when it is ``None``)."""
+        return self.batch_size if self.edge_batch_size is None else self.edge_batch_size
+
+    def lyapunov_targets(
+        self, costs: th.Tensor, dones: th.Tensor, next_observations: th.Tensor, next_actions: th.Tensor
+    ) -> th.Tensor:
+        """
+        The regression target of the Lyapunov critic for the chosen candidate (no gradient).
+
+        :param costs: ``c``, shape ``(batch, 1)``.
+        :param dones: Terminations (not timeouts), shape ``(batch, 1)``.
+        :param next_observations: ``s'``.
+        :param next_actions: ``a' ~ pi(s')`` (unused by the ``"cost"`` candidate).
+        :return: ``c`` (``"cost"``) or ``c + gamma * (1 - done) * L'_c(s', a')`` (``"value"``), shape ``(batch, 1)``.
+        """
+        if self.lyapunov_candidate == "cost":
+            return costs
+        assert self.lyapunov_target is not None
+        with th.no_grad():
+            return costs + self.gamma * (1 - dones) * self.lyapunov_target(next_observations, next_actions)
+
+    def lyapunov_delta(self, edge: CostReplayBufferSamples, next_actions_pi: th.Tensor) -> th.Tensor:
+        """
+        The decrease ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` on an edge minibatch.
+
+        The Lyapunov critic is frozen here: the gradient of ``Delta L`` reaches the actor only, through
+        ``next_actions_pi``.
+
+        :param edge: Edge-buffer transitions (observations, actions, next observations, costs and flags).
+        :param next_actions_pi: ``pi(s')`` for them, with gradient into the actor.
+        :return: The scalar ``Delta L``.
+        """
+        n = edge.observations.shape[0]
+        with frozen(self.lyapunov.parameters()):
+            values = self.lyapunov(
+                th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
+            )
+        value_sa, value_next = values[:n], values[n:]
+        return (value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge).mean()
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        """
+        ``gradient_steps`` updates of the entropy coefficient, the critics, the Lyapunov critic, the actor and lambda.
+
+        :param gradient_steps: Number of gradient steps.
+        :param batch_size: Replay minibatch size.
+        """
+        self._start_train([])
+        update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(self._current_progress_remaining))
+        edge_batch_size = self.effective_edge_batch_size
+        logs: dict[str, list[th.Tensor]] = defaultdict(list)
+        extra_targets = [(self.lyapunov, self.lyapunov_target)] if self.lyapunov_target is not None else []
+        n = batch_size
+
+        for gradient_step in range(gradient_steps):
+            edge_active = self.replay_buffer.edge_size >= edge_batch_size
+            data = self.replay_buffer.sample(
+                batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
+            )
+            replay = _rows(data, slice(0, n))
+            if self.use_sde:
+                self.actor.reset_noise()
+
+            # One actor pass with gradient: pi(s) on the replay rows, pi(s') on the edge rows.
+            actor_obs = th.cat([replay.observations, data.next_observations[n:]]) if edge_active else replay.observations
+            actions_all, log_prob_all = self.actor.action_log_prob(actor_obs)
+            actions_pi, log_prob = actions_all[:n], log_prob_all[:n].reshape(-1, 1)
+
+            ent_coef, ent_coef_loss = self._entropy_step(log_prob)
+            if ent_coef_loss is not None:
+                logs["train/ent_coef_loss"].append(ent_coef_loss)
+            logs["train/ent_coef"].append(ent_coef)
+
+            # The sample at s' serves the Q target and the Lyapunov target.
+            with th.no_grad():
+                next_actions, next_log_prob = self.actor.action_log_prob(replay.next_observations)
+            logs["train/critic_loss"].append(
+                self._critic_step(
+                    replay.observations,
+                    replay.actions,
+                    replay.next_observations,
+                    replay.rewards,
+                    replay.dones,
+                    next_actions,
+                    next_log_prob,
+                    ent_coef,
+                )
+            )
+
+            lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
+            lyapunov_loss = 0.5 * F.mse_loss(self.lyapunov(replay.observations, replay.actions), lyapunov_target)
+            self.lyapunov.optimizer.zero_grad()
+            lyapunov_loss.backward()
+            self.lyapunov.optimizer.step()
+            logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
+
+            actor_loss = self._sac_actor_loss(replay.observations, actions_pi, log_prob, ent_coef)
+            if edge_active:
+                delta = self.lyapunov_delta(_rows(data, slice(n, None)), actions_all[n:])
+                actor_loss = actor_loss + self.lagrange.value * delta
+                logs["train/lyapunov_delta"].append(delta.detach())
+            self._actor_step(actor_loss)
+            logs["train/actor_loss"].append(actor_loss.detach())
+            if edge_active:
+                self.lagrange.step(delta)
+            logs["train/lambda"].append(self.lagrange.value)
+
+            self._update_targets(gradient_step, extra_targets)  # type: ignore[arg-type]
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/edge_buffer_size", self.replay_buffer.edge_size)
+        self._record_means(logs)
+
+    def lyapunov_value(self, observation: np.ndarray, n_action_samples: int = 16) -> np.ndarray:
+        """
+        The Lyapunov function ``L(s) = E_{a ~ pi(s)} L_c(s, a)``, averaged over ``n_action_samples`` sampled actions.
+
+        Observations are taken as the policy sees them (already normalized when training used VecNormalize).
+
+        :param observation: A batch of observations, shape ``(n, *obs_shape)`` (or one observation).
+        :param n_action_samples: Number of actions sampled per state.
+        :return: ``L(s)``, shape ``(n,)`` (``(1,)`` for one observation).
+        """
+        return self._expectation_over_policy(self.policy.lyapunov_value, observation, n_action_samples)
+
+    def learn(
+        self: SelfLSAC,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "LSAC",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfLSAC:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "lyapunov", "lyapunov_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        return [*state_dicts, "lyapunov.optimizer"], variables
+
+
+def _rows(data: CostReplayBufferSamples, rows: slice) -> CostReplayBufferSamples:
+    """
+    :param data: A minibatch.
+    :param rows: Which rows.
+    :return: Those rows of every field.
+    """
+    return CostReplayBufferSamples(*(field[rows] for field in data[:-1]))
