@@ -1,6 +1,8 @@
 """The five safe environments: rewards and costs at hand-chosen states, episodes, seeding, checkers, disturbances."""
 
 import math
+import os
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -11,10 +13,13 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
 from sb3_lyapunov.envs.cartpole import CartPoleSafeEnv
+from sb3_lyapunov.envs.mujoco_safe import AntSafeEnv, HalfCheetahSafeEnv
+from sb3_lyapunov.envs.mujoco_warnings import MujocoWarning
 from sb3_lyapunov.envs.point_circle import PointCircleEnv
 
-ENV_IDS = ["CartPoleSafe-v0", "PointCircle-v0"]
-EPISODE_LENGTHS = {"CartPoleSafe-v0": 250, "PointCircle-v0": 65}
+ENV_IDS = ["CartPoleSafe-v0", "PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0"]
+EPISODE_LENGTHS = {"CartPoleSafe-v0": 250, "PointCircle-v0": 65, "HalfCheetahSafe-v0": 200, "AntSafe-v0": 200}
+MUJOCO_IDS = ["PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0"]
 
 
 def rollout(env: gym.Env, seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -268,3 +273,124 @@ def test_point_circle_recovery_reset():
     assert signs == {-1.0, 1.0}
     obs, info = env.reset(seed=0)
     assert not obs.any() and info == {"cost": 0.0, "violation": False}
+
+
+# ---------------------------------------------------------------------------------------------- HalfCheetah and Ant
+
+SPEED_ENVS = [(HalfCheetahSafeEnv, 8), (AntSafeEnv, 13)]  # class, index of qvel[0] in the observation
+
+
+@pytest.mark.parametrize("env_class", [HalfCheetahSafeEnv, AntSafeEnv])
+def test_speed_cost_by_hand(env_class):
+    env = env_class()
+    assert env.cost(4.0) == pytest.approx(1.3**2)
+    assert env.cost(-3.0) == pytest.approx(0.3**2)
+    assert env.cost(2.7) == 0.0
+    env.reset(seed=0)
+    qvel = env.data.qvel.copy()
+    qvel[0] = 4.0
+    env.set_state(env.data.qpos.copy(), qvel)
+    action = np.full(env.action_space.shape, 0.5, dtype=np.float32)
+    _, reward, _, _, info = env.step(action)
+    velocity = info["x_velocity"]
+    assert velocity > 2.7
+    assert info["cost"] == pytest.approx((velocity - 2.7) ** 2)
+    assert info["violation"] is True
+    n_actions = env.action_space.shape[0]
+    if env_class is HalfCheetahSafeEnv:
+        assert reward == pytest.approx(velocity - 0.1 * 0.25 * n_actions)
+    else:  # v + healthy reward 1 - 0.5 * |a|^2 - contact cost
+        assert info["reward_ctrl"] == pytest.approx(-0.5 * 0.25 * n_actions)
+        assert reward == pytest.approx(velocity + 1.0 - 0.5 * 0.25 * n_actions + info["reward_contact"])
+
+
+def test_speed_keywords_and_gymnasium_kwargs():
+    env = HalfCheetahSafeEnv(velocity_limit=1.0, violation_velocity=3.0, ctrl_cost_weight=0.0)
+    assert env.cost(2.0) == pytest.approx(1.0)
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.ones(6, dtype=np.float32))
+    assert reward == pytest.approx(info["x_velocity"])  # no control cost
+    with pytest.raises(ValueError, match="velocity_limit"):
+        HalfCheetahSafeEnv(velocity_limit=-1.0)
+    restored = pickle.loads(pickle.dumps(env))
+    assert (restored.velocity_limit, restored.violation_velocity, restored._ctrl_cost_weight) == (1.0, 3.0, 0.0)
+
+
+@pytest.mark.parametrize(("env_class", "qvel_index"), SPEED_ENVS)
+def test_speed_impulse_and_recovery_reset(env_class, qvel_index):
+    pushed, unpushed = env_class(), env_class()
+    for env in (pushed, unpushed):
+        env.reset(seed=0)
+    pushed.apply_impulse(3.0)
+    action = np.zeros(pushed.action_space.shape, dtype=np.float32)
+    v_pushed, v_unpushed = pushed.step(action)[4]["x_velocity"], unpushed.step(action)[4]["x_velocity"]
+    assert v_pushed > v_unpushed + 2.0
+    obs, info = pushed.reset(seed=0, options={"recovery_magnitude": 5.0})
+    assert obs[qvel_index] == 5.0
+    assert info["cost"] == pytest.approx(2.3**2) and info["violation"] is True
+    _, info = pushed.reset(seed=0)
+    assert info["cost"] == 0.0 and info["violation"] is False
+
+
+def test_ant_terminates_when_unhealthy_half_cheetah_never():
+    ant = AntSafeEnv()
+    ant.reset(seed=0)
+    qpos = ant.data.qpos.copy()
+    qpos[2] = 1.5  # torso above the healthy z range (0.2, 1.0)
+    ant.set_state(qpos, ant.data.qvel.copy())
+    assert ant.step(np.zeros(8, dtype=np.float32))[2]
+    cheetah = gym.make("HalfCheetahSafe-v0")
+    cheetah.reset(seed=0)
+    cheetah.action_space.seed(0)
+    for _ in range(199):
+        _, _, terminated, truncated, _ = cheetah.step(cheetah.action_space.sample())
+        assert not terminated and not truncated
+    assert cheetah.step(cheetah.action_space.sample())[3]
+
+
+DEPRECATED_XML = '<mujoco><compiler settotalmass="1"/><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
+
+
+def test_mujoco_warnings_become_python_warnings_and_no_log_file(tmp_path, capsys):
+    import mujoco
+
+    HalfCheetahSafeEnv().close()  # gymnasium's half_cheetah.xml triggers a deprecation warning at compile time
+    with pytest.warns(MujocoWarning, match="settotalmass"):
+        mujoco.MjModel.from_xml_string(DEPRECATED_XML)
+    # An "error" filter cannot raise through MuJoCo's C code (that would abort the process): stderr instead.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mujoco.MjModel.from_xml_string(DEPRECATED_XML)
+    assert "MujocoWarning" in capsys.readouterr().err
+    assert os.getcwd() == str(tmp_path)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def _headless_gl_backend() -> str | None:
+    """The first headless OpenGL backend (MUJOCO_GL value) that can create a context here, if any."""
+    import importlib
+
+    for backend in ("egl", "osmesa"):
+        try:
+            context = importlib.import_module(f"mujoco.{backend}").GLContext(8, 8)
+            context.make_current()
+            context.free()
+        except Exception:  # any import or context failure means: this backend is not usable here
+            continue
+        return backend
+    return None
+
+
+@pytest.mark.parametrize("env_id", MUJOCO_IDS)
+def test_mujoco_envs_render_rgb_array(env_id, monkeypatch):
+    backend = os.environ.get("MUJOCO_GL") if os.environ.get("MUJOCO_GL") in ("egl", "osmesa") else _headless_gl_backend()
+    if backend is None:
+        pytest.skip("no headless OpenGL context (MUJOCO_GL=egl or osmesa) on this machine")
+    monkeypatch.setenv("MUJOCO_GL", backend)
+    env = gym.make(env_id, render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    env.close()
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
+    assert frame.std() > 0  # not a blank image

@@ -9,13 +9,17 @@ from typing import Any, SupportsFloat
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.utils import EzPickle
 
+from sb3_lyapunov.envs.mujoco_warnings import install_mujoco_warning_handler
 from sb3_lyapunov.envs.utils import as_action, check_finite, recovery_magnitude, unbounded_box
 
 POINT_XML = os.path.join(os.path.dirname(__file__), "assets", "point.xml")
 
+install_mujoco_warning_handler()
 
-class PointCircleEnv(MujocoEnv):
+
+class PointCircleEnv(MujocoEnv, EzPickle):
     """
     A point robot rewarded for running counter-clockwise along a circle of radius 15, constrained to ``|x| <= 2.4``.
 
@@ -75,7 +79,20 @@ class PointCircleEnv(MujocoEnv):
         self.max_position = check_finite("max_position", max_position, minimum=0.0, strictly_above=True)
         self._impulse = 0.0
         self._recovery_magnitude: float | None = None
-        super().__init__(POINT_XML, frame_skip=1, observation_space=unbounded_box(9), render_mode=render_mode, **kwargs)
+        MujocoEnv.__init__(
+            self, POINT_XML, frame_skip=1, observation_space=unbounded_box(9), render_mode=render_mode, **kwargs
+        )
+        EzPickle.__init__(
+            self,
+            safe_x=safe_x,
+            violation_x=violation_x,
+            radius=radius,
+            max_speed=max_speed,
+            max_turn=max_turn,
+            max_position=max_position,
+            render_mode=render_mode,
+            **kwargs,
+        )
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(2,), dtype=np.float32)
 
     def cost(self, x: float) -> float:
