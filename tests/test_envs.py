@@ -348,7 +348,9 @@ def test_ant_terminates_when_unhealthy_half_cheetah_never():
     assert cheetah.step(cheetah.action_space.sample())[3]
 
 
-DEPRECATED_XML = '<mujoco><compiler settotalmass="1"/><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
+DEPRECATED_XML = (
+    '<mujoco><compiler settotalmass="1"/><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
+)
 
 
 def test_mujoco_warnings_become_python_warnings_and_no_log_file(tmp_path, capsys):
