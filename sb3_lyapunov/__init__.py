@@ -2,7 +2,9 @@
 
 import os
 
+from sb3_lyapunov.cpo import CPO
 from sb3_lyapunov.envs import register_envs
+from sb3_lyapunov.lcpo import LCPO
 from sb3_lyapunov.lsac import LSAC
 from sb3_lyapunov.ssac import SSAC
 
@@ -13,4 +15,4 @@ with open(version_file) as file_handler:
 
 register_envs()
 
-__all__ = ["LSAC", "SSAC", "__version__", "register_envs"]
+__all__ = ["CPO", "LCPO", "LSAC", "SSAC", "__version__", "register_envs"]
