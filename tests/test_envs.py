@@ -17,8 +17,14 @@ from sb3_lyapunov.envs.mujoco_safe import AntSafeEnv, HalfCheetahSafeEnv
 from sb3_lyapunov.envs.mujoco_warnings import MujocoWarning
 from sb3_lyapunov.envs.point_circle import PointCircleEnv
 
-ENV_IDS = ["CartPoleSafe-v0", "PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0"]
-EPISODE_LENGTHS = {"CartPoleSafe-v0": 250, "PointCircle-v0": 65, "HalfCheetahSafe-v0": 200, "AntSafe-v0": 200}
+ENV_IDS = ["CartPoleSafe-v0", "PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0", "QuadrotorSafe-v0"]
+EPISODE_LENGTHS = {
+    "CartPoleSafe-v0": 250,
+    "PointCircle-v0": 65,
+    "HalfCheetahSafe-v0": 200,
+    "AntSafe-v0": 200,
+    "QuadrotorSafe-v0": 2000,
+}
 MUJOCO_IDS = ["PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0"]
 
 
