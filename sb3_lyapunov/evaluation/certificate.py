@@ -371,7 +371,8 @@ def certificate_from_episodes(
             a2 = np.where(present, ratio_max[None, :], -np.inf)
             a2 = np.where(np.isnan(a2), -np.inf, a2).max(axis=1)
         b = np.where(present, costs[None, :, 0], -np.inf).max(axis=1)
-        bound = a2 * b / alpha3 + eta
+        with np.errstate(invalid="ignore"):  # -inf * 0 without edge states: dropped from the intervals
+            bound = a2 * b / alpha3 + eta
         max_ec = (weights @ costs / n_ep).max(axis=1)
         return np.stack([n_hat, lhs, rhs, lhs - rhs, a1, a2, b, bound, max_ec], axis=1)
 

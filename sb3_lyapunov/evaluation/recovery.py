@@ -34,12 +34,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pandas as pd
+from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_lyapunov.common.cost import COST_KEY, get_cost, vec_env_name
 from sb3_lyapunov.common.edge import check_eta
-from sb3_lyapunov.evaluation.rollout import check_n_episodes, tqdm
+from sb3_lyapunov.evaluation.rollout import check_n_episodes, progress
 
 IMPULSE = "impulse"
 START_OUTSIDE = "start_outside"
@@ -195,6 +196,18 @@ def _make_env(env_id: str | Callable[[], gym.Env], env_kwargs: dict[str, Any] | 
     raise TypeError(f"env_id must be a registered env id or a callable returning an env, got {env_id!r}")
 
 
+def _max_episode_steps(env: gym.Env) -> int | None:
+    """The time limit of the env: its spec's, or that of a ``TimeLimit`` wrapper applied by hand."""
+    if env.spec is not None and env.spec.max_episode_steps is not None:
+        return int(env.spec.max_episode_steps)
+    layer: gym.Env = env
+    while isinstance(layer, gym.Wrapper):
+        if isinstance(layer, TimeLimit):
+            return int(layer._max_episode_steps)
+        layer = layer.env
+    return None
+
+
 def evaluate_recovery(
     model: type_aliases.PolicyPredictor,
     env_id: str | Callable[[], gym.Env],
@@ -240,7 +253,7 @@ def evaluate_recovery(
         raise ValueError(f"magnitudes must be a non-empty sequence of finite numbers, got {magnitudes!r}")
     env = _make_env(env_id, env_kwargs)
     name = vec_env_name(env)
-    max_steps = env.spec.max_episode_steps if env.spec is not None else None
+    max_steps = _max_episode_steps(env)
     if protocol == IMPULSE:
         if not callable(getattr(env.unwrapped, "apply_impulse", None)):
             env.close()
@@ -269,7 +282,7 @@ def evaluate_recovery(
     terminated = np.zeros(shape, dtype=bool)
     lengths = np.zeros(shape, dtype=np.int64)
     max_costs = np.zeros(shape)
-    pbar = tqdm(total=mags.size * n_episodes) if progress_bar and tqdm is not None else None
+    pbar = progress(mags.size * n_episodes) if progress_bar else None
     try:
         for m, magnitude in enumerate(mags):
             for e in range(n_episodes):

@@ -24,12 +24,23 @@ from sb3_lyapunov.common.cost import COST_KEY, get_cost, get_violation, vec_env_
 
 try:
     from tqdm import TqdmExperimentalWarning
-
-    # The rich progress bar is "experimental" for tqdm; SB3 silences the same warning.
-    warnings.filterwarnings("ignore", category=TqdmExperimentalWarning)
-    from tqdm.rich import tqdm
+    from tqdm.rich import tqdm as _rich_tqdm
 except ImportError:  # pragma: no cover - tqdm and rich are dependencies of this package
-    tqdm = None
+    _rich_tqdm = None
+
+
+def progress(total: int) -> Any:
+    """
+    A rich progress bar (as SB3's ``ProgressBarCallback``), without tqdm's "experimental" warning.
+
+    :param total: Number of items.
+    :return: The tqdm bar (``update(n)``, ``close()``).
+    """
+    if _rich_tqdm is None:  # pragma: no cover
+        raise ImportError("progress_bar=True needs tqdm and rich (pip install tqdm rich)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=TqdmExperimentalWarning)
+        return _rich_tqdm(total=total)
 
 
 @dataclass
@@ -145,9 +156,7 @@ def collect_episodes(
             running[i].observations.append(_index_obs(observations, i))
 
     if progress_bar:
-        if tqdm is None:  # pragma: no cover
-            raise ImportError("progress_bar=True needs tqdm and rich (pip install tqdm rich)")
-        pbar = tqdm(total=n_episodes)
+        pbar = progress(n_episodes)
     episodes: list[EpisodeRecord] = []
     states = None
     episode_starts = np.ones((n_envs,), dtype=bool)
