@@ -154,7 +154,7 @@ def test_model_lyapunov_value_and_alpha3_are_used():
 
 
 def test_certificate_callback_logs(tmp_path):
-    model = PPO("MlpPolicy", Linear(0.5), n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = PPO("MlpPolicy", Linear(0.5), n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]}, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     # The system ignores the action, so any policy gives the hand-computed margin of the first test.
     callback = UUBCertificateCallback(Linear(0.5), eval_freq=16, n_episodes=3, eta=0.01, alpha3=0.5, lyapunov_fn=squared)

@@ -97,7 +97,7 @@ def test_missing_cost_is_a_clear_error_and_bad_arguments_are_refused():
         evaluate_safety(Constant(1.0), Line(report_cost=False), n_eval_episodes=1, warn=False)
     with pytest.raises(ValueError, match="n_eval_episodes"):
         evaluate_safety(Constant(1.0), Line(), n_eval_episodes=0, warn=False)
-    with pytest.raises(TypeError, match="gymnasium.Env or an SB3 VecEnv"):
+    with pytest.raises(TypeError, match=r"gymnasium\.Env or an SB3 VecEnv"):
         evaluate_safety(Constant(1.0), "Line", n_eval_episodes=1)  # type: ignore[arg-type]
 
 
@@ -129,7 +129,7 @@ class Tagged(Constant):
 
 def _callback_model(tmp_path, n_eval_episodes=2, **kwargs):
     env = Line()
-    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]}, seed=0)
     model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
     callback = SafetyEvalCallback(
         Monitor(Line()),
@@ -184,13 +184,13 @@ def test_stop_on_safe_reward_during_learn(tmp_path):
     # Any policy has return >= -15 and an evaluation with cost <= 10 is always "safe" here, so the
     # first evaluation stops training; an impossible threshold never stops it.
     env = Line()
-    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]}, seed=0)
     stop = StopTrainingOnSafeReward(reward_threshold=-16.0, cost_limit=10.0)
     callback = SafetyEvalCallback(Monitor(Line()), callback_after_eval=stop, n_eval_episodes=1, eval_freq=20, verbose=0)
     model.learn(64, callback=callback)
     assert model.num_timesteps == 20
 
-    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]}, seed=0)
     never = StopTrainingOnSafeReward(reward_threshold=100.0, cost_limit=10.0)
     callback = SafetyEvalCallback(
         Monitor(Line()), callback_after_eval=never, n_eval_episodes=1, eval_freq=20, log_path=str(tmp_path), verbose=0
