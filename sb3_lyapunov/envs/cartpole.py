@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_lyapunov.envs.rendering import Canvas
 from sb3_lyapunov.envs.utils import as_action, check_finite, recovery_magnitude, unbounded_box
 
 REWARD_FORMS = ("code", "paper_text")
@@ -61,10 +62,11 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     :param x_max: The track is ``[0, x_max]``; leaving it terminates the episode.
     :param theta_threshold_deg: The episode terminates when ``|theta|`` exceeds this angle (degrees).
     :param gravity: Gravitational acceleration.
-    :param render_mode: Not supported (must be ``None``).
+    :param render_mode: ``None`` or ``"rgb_array"`` (a simple drawing of the track, the safe region in green,
+        the cart and the pole).
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     tau = 0.02
     mass_cart = 1.0
@@ -85,8 +87,8 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
-        if render_mode is not None:
-            raise ValueError(f"CartPoleSafeEnv has no render modes, got render_mode={render_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"CartPoleSafeEnv supports render_mode None or 'rgb_array', got {render_mode!r}")
         if reward_form not in REWARD_FORMS:
             raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
         self.x_max = check_finite("x_max", x_max, minimum=0.0, strictly_above=True)
@@ -209,3 +211,22 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
 
         terminated = not (0.0 <= self.x <= self.x_max) or abs(self.theta) > self.theta_threshold
         return self._obs(), self.reward(self.x, self.theta), terminated, False, self._info()
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """
+        Draw the current state (``render_mode="rgb_array"``).
+
+        :return: An RGB image of shape ``(200, 600, 3)``, or ``None`` without a render mode.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("CartPoleSafeEnv.render() called without a render_mode; pass render_mode='rgb_array'.")
+            return None
+        canvas = Canvas(600, 200, x_range=(-0.5, self.x_max + 0.5), y_range=(-0.6, 1.4))
+        canvas.rectangle(0.0, -0.6, self.safe_x, 1.4, (225, 245, 225))  # safe region
+        canvas.segment(0.0, 0.0, self.x_max, 0.0, 0.02, (0, 0, 0))  # track
+        canvas.segment(self.target_x, -0.3, self.target_x, 1.3, 0.03, (200, 60, 60))  # target
+        canvas.rectangle(self.x - 0.25, -0.12, self.x + 0.25, 0.12, (60, 60, 60))  # cart
+        tip_x = self.x + 2.0 * self.half_length * math.sin(self.theta)
+        tip_y = 2.0 * self.half_length * math.cos(self.theta)
+        canvas.segment(self.x, 0.0, tip_x, tip_y, 0.06, (200, 150, 100))  # pole
+        return canvas.image
