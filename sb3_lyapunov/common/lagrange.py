@@ -18,11 +18,16 @@ class BoundedLagrangeMultiplier(nn.Module):
     exactly at 0 and never accumulates a hidden excess beyond ``lambda_max`` that it would have to
     unlearn before it can decrease.
 
+    The default optimizer is plain SGD, the update of the paper's Algorithm 1
+    (``lambda <- lambda + lr * g``): it responds to the sign of ``g`` at once. A momentum optimizer (Adam)
+    keeps pushing ``lambda`` against the bound for many steps after the constraint became satisfied
+    (momentum wind-up); pass ``optimizer_class=th.optim.Adam`` for scale-free steps if you accept that.
+
     Save it with SB3's ``_get_torch_save_params`` as the state dicts ``"<name>"`` and ``"<name>.optimizer"``.
 
     :param init_value: Initial value of ``lambda``, in ``[0, lambda_max]``.
     :param max_value: Upper bound ``lambda_max > 0``.
-    :param learning_rate: Learning rate of the optimizer (Adam by default).
+    :param learning_rate: Learning rate of the optimizer.
     :param optimizer_class: Optimizer of the multiplier.
     :param device: PyTorch device.
     """
@@ -34,7 +39,7 @@ class BoundedLagrangeMultiplier(nn.Module):
         init_value: float,
         max_value: float,
         learning_rate: float,
-        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.SGD,
         device: th.device | str = "cpu",
     ) -> None:
         super().__init__()

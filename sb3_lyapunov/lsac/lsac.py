@@ -72,7 +72,7 @@ class LSAC(SafeSAC):
     :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
     :param eta: Edge threshold ``eta >= 0``: a state is in Delta when its cost is ``> eta``.
     :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
-    :param lambda_learning_rate: Learning rate of the multiplier (Adam).
+    :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier (80, as the authors).
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).

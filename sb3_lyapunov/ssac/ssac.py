@@ -52,7 +52,7 @@ class SSAC(SafeSAC):
     :param cost_limit: The constraint's bound ``d`` on the expected discounted cost.
     :param cost_gamma: Discount of the cost critic, in ``[0, 1)``.
     :param lambda_init: Initial Lagrange multiplier.
-    :param lambda_learning_rate: Learning rate of the multiplier (Adam).
+    :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
