@@ -245,8 +245,9 @@ def ensemble_benchmark(batch_size: int, rounds: int, iters: int, obs_dim: int = 
         cases[f"K={n_members} actor pass, stacked, no dW"] = lambda f=stacked_actor_pass: f(True)
 
         target_stacked = StackedMLP(n_members, in_dim, arch, output_dims=dims, output_transforms=transforms)
-        cases[f"K={n_members} polyak, SB3 polyak_update, separate"] = (
-            lambda s=separate_params, t=[p.detach().clone() for p in separate_params]: polyak_update(s, t, 0.005)
+        separate_targets = [p.detach().clone() for p in separate_params]
+        cases[f"K={n_members} polyak, SB3 polyak_update, separate"] = lambda s=separate_params, t=separate_targets: (
+            polyak_update(s, t, 0.005)
         )
         cases[f"K={n_members} polyak, foreach, stacked"] = lambda s=stacked, t=target_stacked: polyak_update_foreach(
             s.parameters(), t.parameters(), 0.005
