@@ -18,7 +18,7 @@ from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
 from sb3_lyapunov.envs import SAFE_ENVS
 
-SMALL = dict(net_arch=[16, 16])
+SMALL = {"net_arch": [16, 16]}
 
 
 def pendulum(threshold: float = 0.5, max_episode_steps: int = 200) -> gym.Env:
@@ -28,7 +28,7 @@ def pendulum(threshold: float = 0.5, max_episode_steps: int = 200) -> gym.Env:
 
 
 def small_lsac(env: gym.Env | None = None, **kwargs) -> LSAC:
-    params = dict(learning_starts=50, batch_size=32, policy_kwargs=SMALL, seed=0, buffer_size=5000)
+    params = {"learning_starts": 50, "batch_size": 32, "policy_kwargs": SMALL, "seed": 0, "buffer_size": 5000}
     params.update(kwargs)
     return LSAC("MlpPolicy", env if env is not None else pendulum(), **params)
 
@@ -88,10 +88,10 @@ def test_multiplier_never_exceeds_max_and_has_no_wind_up():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(init_value=0.8, max_value=0.0, learning_rate=0.1), "lambda_max"),
-        (dict(init_value=-1.0, max_value=1.0, learning_rate=0.1), "lambda_init"),
-        (dict(init_value=2.0, max_value=1.0, learning_rate=0.1), "lambda_init"),
-        (dict(init_value=0.5, max_value=1.0, learning_rate=0.0), "lambda_learning_rate"),
+        ({"init_value": 0.8, "max_value": 0.0, "learning_rate": 0.1}, "lambda_max"),
+        ({"init_value": -1.0, "max_value": 1.0, "learning_rate": 0.1}, "lambda_init"),
+        ({"init_value": 2.0, "max_value": 1.0, "learning_rate": 0.1}, "lambda_init"),
+        ({"init_value": 0.5, "max_value": 1.0, "learning_rate": 0.0}, "lambda_learning_rate"),
     ],
 )
 def test_multiplier_bad_arguments(kwargs, match):
@@ -199,7 +199,7 @@ def test_cold_start_is_plain_sac_and_lambda_frozen():
     sac.replay_buffer.pos, sac.replay_buffer.full = model.replay_buffer.pos, model.replay_buffer.full
     lambda_before = model.lagrange.value.item()
     for algo in (model, sac):
-        np.random.seed(1)
+        np.random.seed(1)  # noqa: NPY002 - SB3 buffers sample with the global generator
         th.manual_seed(1)
         algo.train(gradient_steps=3, batch_size=32)
     assert model.lagrange.value.item() == lambda_before
@@ -231,20 +231,20 @@ def test_lyapunov_value_shape_and_average():
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [
-        (dict(alpha3=0.0), ValueError, "alpha3"),
-        (dict(alpha3=-1.0), ValueError, "alpha3"),
-        (dict(eta=-0.1), ValueError, "eta"),
-        (dict(lambda_max=0.0), ValueError, "lambda_max"),
-        (dict(lambda_init=100.0), ValueError, "lambda_init"),
-        (dict(lambda_learning_rate=-1.0), ValueError, "lambda_learning_rate"),
-        (dict(lyapunov_candidate="norm"), ValueError, "lyapunov_candidate"),
-        (dict(lyapunov_output="abs"), ValueError, "lyapunov_output"),
-        (dict(edge_batch_size=0), ValueError, "edge_batch_size"),
-        (dict(lyapunov_learning_rate=0.0), ValueError, "lyapunov_learning_rate"),
-        (dict(n_steps=3), ValueError, "n_steps"),
-        (dict(optimize_memory_usage=True), ValueError, "optimize_memory_usage"),
-        (dict(replay_buffer_class=ReplayBuffer), TypeError, "CostReplayBuffer"),
-        (dict(policy_kwargs=dict(lyapunov_output="relu")), ValueError, "lyapunov_output"),
+        ({"alpha3": 0.0}, ValueError, "alpha3"),
+        ({"alpha3": -1.0}, ValueError, "alpha3"),
+        ({"eta": -0.1}, ValueError, "eta"),
+        ({"lambda_max": 0.0}, ValueError, "lambda_max"),
+        ({"lambda_init": 100.0}, ValueError, "lambda_init"),
+        ({"lambda_learning_rate": -1.0}, ValueError, "lambda_learning_rate"),
+        ({"lyapunov_candidate": "norm"}, ValueError, "lyapunov_candidate"),
+        ({"lyapunov_output": "abs"}, ValueError, "lyapunov_output"),
+        ({"edge_batch_size": 0}, ValueError, "edge_batch_size"),
+        ({"lyapunov_learning_rate": 0.0}, ValueError, "lyapunov_learning_rate"),
+        ({"n_steps": 3}, ValueError, "n_steps"),
+        ({"optimize_memory_usage": True}, ValueError, "optimize_memory_usage"),
+        ({"replay_buffer_class": ReplayBuffer}, TypeError, "CostReplayBuffer"),
+        ({"policy_kwargs": {"lyapunov_output": "relu"}}, ValueError, "lyapunov_output"),
     ],
 )
 def test_bad_configuration_is_a_clear_error(kwargs, error, match):

@@ -132,7 +132,7 @@ def test_wrap_around_episode_longer_than_the_buffer():
 
 
 def test_sample_draws_replay_then_edge_rows_in_one_batch():
-    np.random.seed(0)
+    np.random.seed(0)  # noqa: NPY002 - the buffer samples with the global generator, as SB3
     buffer = make_buffer(size=64, n_envs=2)
     for episode in range(4):
         for t in range(5):
@@ -214,7 +214,7 @@ def test_edge_set_built_by_learning_matches_the_episodes():
 
     recorder = Record()
     # learning_starts beyond the run: only the collection loop runs.
-    model = LSAC("MlpPolicy", vec_env, buffer_size=1000, learning_starts=10_000, policy_kwargs=dict(net_arch=[8]), seed=0)
+    model = LSAC("MlpPolicy", vec_env, buffer_size=1000, learning_starts=10_000, policy_kwargs={"net_arch": [8]}, seed=0)
     reset_flags = [[info.get("cost", 0.0) > 0 for info in vec_env.reset_infos]]
     original_step = vec_env.step_wait
 
