@@ -32,6 +32,7 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -226,8 +227,8 @@ def ensemble_benchmark(batch_size: int, rounds: int, iters: int, obs_dim: int = 
             name = next(iter(kind), "for-loop")
             opt_sep = th.optim.Adam(separate_params, lr=3e-4, **kind)  # type: ignore[arg-type]
             opt_st = th.optim.Adam(stacked.parameters(), lr=3e-4, **kind)  # type: ignore[arg-type]
-            cases[f"K={n_members} update, separate, Adam {name}"] = lambda f=separate_step, o=opt_sep: f(o)
-            cases[f"K={n_members} update, stacked,  Adam {name}"] = lambda f=stacked_step, o=opt_st: f(o)
+            cases[f"K={n_members} update, separate, Adam {name}"] = partial(separate_step, opt_sep)
+            cases[f"K={n_members} update, stacked,  Adam {name}"] = partial(stacked_step, opt_st)
 
         def separate_actor_pass(members: list[nn.Module] = members) -> None:
             xg = x.detach().requires_grad_(True)
@@ -241,16 +242,16 @@ def ensemble_benchmark(batch_size: int, rounds: int, iters: int, obs_dim: int = 
             stacked.zero_grad(set_to_none=True)
 
         cases[f"K={n_members} actor pass, separate (dW too)"] = separate_actor_pass
-        cases[f"K={n_members} actor pass, stacked (dW too)"] = lambda f=stacked_actor_pass: f(False)
-        cases[f"K={n_members} actor pass, stacked, no dW"] = lambda f=stacked_actor_pass: f(True)
+        cases[f"K={n_members} actor pass, stacked (dW too)"] = partial(stacked_actor_pass, False)
+        cases[f"K={n_members} actor pass, stacked, no dW"] = partial(stacked_actor_pass, True)
 
         target_stacked = StackedMLP(n_members, in_dim, arch, output_dims=dims, output_transforms=transforms)
         separate_targets = [p.detach().clone() for p in separate_params]
-        cases[f"K={n_members} polyak, SB3 polyak_update, separate"] = lambda s=separate_params, t=separate_targets: (
-            polyak_update(s, t, 0.005)
+        cases[f"K={n_members} polyak, SB3 polyak_update, separate"] = partial(
+            polyak_update, separate_params, separate_targets, 0.005
         )
-        cases[f"K={n_members} polyak, foreach, stacked"] = lambda s=stacked, t=target_stacked: polyak_update_foreach(
-            s.parameters(), t.parameters(), 0.005
+        cases[f"K={n_members} polyak, foreach, stacked"] = partial(
+            polyak_update_foreach, list(stacked.parameters()), list(target_stacked.parameters()), 0.005
         )
 
     times: dict[str, list[float]] = defaultdict(list)
