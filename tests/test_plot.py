@@ -1,0 +1,95 @@
+"""The plot command on the small fixture logs of tests/fixtures (see tests/fixtures/make_fixtures.py)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sb3_lyapunov import cli
+from sb3_lyapunov.plot import find_runs, learning_bands, main, recovery_bands
+
+FIXTURES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures")
+LOGS = os.path.join(FIXTURES, "zoo_logs")
+RECOVERY = os.path.join(FIXTURES, "recovery")
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_runs_are_grouped_by_algorithm_folder():
+    runs = find_runs(LOGS, "CartPoleSafe-v0")
+    assert sorted(runs) == ["lsac", "sac"]
+    assert [os.path.basename(p) for p in runs["lsac"]] == ["CartPoleSafe-v0_1", "CartPoleSafe-v0_2"]
+    assert find_runs(LOGS, "PointCircle-v0") == {}
+    assert list(find_runs(LOGS, "CartPoleSafe-v0", algos=["sac"])) == ["sac"]
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        find_runs("no/such/folder", "CartPoleSafe-v0")
+
+
+def test_bands_from_monitor_files_and_evaluations():
+    runs = find_runs(LOGS, "CartPoleSafe-v0")
+    monitor = learning_bands(runs, "monitor")
+    # Episode k of lsac run r: return 100 k + 10 r, cost max(3 - k, 0) / r: first episode mean 15 +/- 5, 2.25 +/- 0.75.
+    first = monitor["return"]["lsac"]
+    assert first.n_runs == 2 and first.x[0] == 250
+    assert (first.mean[0], first.std[0]) == (pytest.approx(15.0), pytest.approx(5.0))
+    assert (monitor["cost"]["lsac"].mean[0], monitor["cost"]["lsac"].std[0]) == (pytest.approx(2.25), pytest.approx(0.75))
+    assert monitor["violations"]["lsac"].mean[0] == pytest.approx(4.0)
+    assert "sac" in monitor["return"] and "sac" not in monitor["cost"]  # a plain Monitor has no cost
+
+    evals = learning_bands(runs, "eval")
+    # results of evaluation i: (10 i + r, 10 i - r) -> mean 10 i in both runs; costs (2 - 0.5 i, 1) -> 1.5 - 0.25 i.
+    lsac = evals["return"]["lsac"]
+    np.testing.assert_allclose(lsac.mean, (lsac.x - 500) / 50)
+    np.testing.assert_allclose(lsac.std, 0.0, atol=1e-12)
+    np.testing.assert_allclose(evals["cost"]["lsac"].mean, 1.5 - 0.25 * (lsac.x - 500) / 500)
+    assert "sac" not in evals["cost"]
+    # A moving average over 2 episodes: first point unchanged, the second the mean of the first two.
+    smooth = learning_bands({"lsac": runs["lsac"][:1]}, "monitor", window=2, n_points=8)
+    np.testing.assert_allclose(smooth["return"]["lsac"].mean[:2], [10.0, 60.0])
+    with pytest.raises(ValueError, match="source"):
+        learning_bands(runs, "tensorboard")
+
+
+def test_recovery_bands_average_the_seeds_of_a_folder():
+    paths = sorted(os.path.join(RECOVERY, algo, name) for algo in ("lsac", "sac") for name in os.listdir(os.path.join(RECOVERY, algo)))
+    bands = recovery_bands(paths)
+    np.testing.assert_allclose(bands["lsac"].x, [20, 40, 60, 80])
+    np.testing.assert_allclose(bands["lsac"].mean, [1.0, 0.95, 0.85, 0.55])
+    np.testing.assert_allclose(bands["lsac"].std, [0.0, 0.05, 0.05, 0.05])
+    assert bands["sac"].n_runs == 1
+    relabelled = recovery_bands(paths, labels=["A", "A", "B"])
+    assert sorted(relabelled) == ["A", "B"]
+    with pytest.raises(ValueError, match="labels"):
+        recovery_bands(paths, labels=["A"])
+
+
+def _is_image(path: str, magic: bytes) -> bool:
+    with open(path, "rb") as file:
+        head = file.read(len(magic))
+    return head == magic and os.path.getsize(path) > 5000
+
+
+def test_plot_commands_write_images(tmp_path, capsys):
+    out = str(tmp_path / "curves.png")
+    assert main(["learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "--source", "monitor", "-w", "2", "-o", out]) == 0
+    assert _is_image(out, PNG_MAGIC)
+    assert "not recorded for sac" in capsys.readouterr().err
+
+    pdf = str(tmp_path / "figs" / "recovery.pdf")
+    csvs = [os.path.join(RECOVERY, "lsac", "seed1.csv"), os.path.join(RECOVERY, "lsac", "seed2.csv")]
+    assert cli.main(["plot", "recovery", *csvs, "-o", pdf, "--title", "CartPole"]) == 0
+    assert _is_image(pdf, b"%PDF")
+
+    assert main(["learning", "-f", LOGS, "-e", "Ant-v5", "-o", str(tmp_path / "none.png")]) == 1
+    assert not (tmp_path / "none.png").exists()
+
+
+def test_python_dash_m_entry_point(tmp_path):
+    out = tmp_path / "eval.png"
+    command = [sys.executable, "-m", "sb3_lyapunov.plot", "learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "--source", "eval"]
+    completed = subprocess.run([*command, "-o", str(out)], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    assert _is_image(str(out), PNG_MAGIC)
