@@ -54,7 +54,8 @@ def test_bands_from_monitor_files_and_evaluations():
 
 
 def test_recovery_bands_average_the_seeds_of_a_folder():
-    paths = sorted(os.path.join(RECOVERY, algo, name) for algo in ("lsac", "sac") for name in os.listdir(os.path.join(RECOVERY, algo)))
+    files = (("lsac", "seed1.csv"), ("lsac", "seed2.csv"), ("sac", "seed1.csv"))
+    paths = [os.path.join(RECOVERY, algo, name) for algo, name in files]
     bands = recovery_bands(paths)
     np.testing.assert_allclose(bands["lsac"].x, [20, 40, 60, 80])
     np.testing.assert_allclose(bands["lsac"].mean, [1.0, 0.95, 0.85, 0.55])
