@@ -1,0 +1,176 @@
+"""
+RL Zoo (``rl_zoo3``) integration: this package's algorithms, Optuna samplers and hyperparameter files.
+
+RL Zoo has no plugin mechanism. Three functions patch its module-level tables in place, each on
+the module it patches; the start-up hook ``sb3_lyapunov_zoo_hook`` calls them as soon as the zoo
+imports those modules, and :func:`apply_patches` (used by ``python -m sb3_lyapunov.train`` /
+``.enjoy``) calls them explicitly. All three are idempotent.
+
+- :func:`patch_utils`: ``rl_zoo3.utils.ALGOS`` gets ``lsac``, ``lcpo``, ``ssac``, ``cpo``
+  (importing :mod:`sb3_lyapunov` also registers the safe environments with gymnasium, so
+  ``--env CartPoleSafe-v0`` needs no ``--gym-packages``).
+- :func:`patch_hyperparams_opt`: Optuna samplers and converters for those algorithms
+  (:mod:`sb3_lyapunov.rl_zoo.hyperparams_opt`).
+- :func:`patch_exp_manager`: when no ``-conf`` is given, ``ExperimentManager`` reads this
+  package's ``zoo_hyperparams/<algo>.yml`` (see :func:`default_config`).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import inspect
+import os
+import pathlib
+import sys
+from importlib.resources import files
+from types import ModuleType
+from typing import Any
+
+import yaml
+
+if sys.version_info >= (3, 11):
+    from importlib.resources.abc import Traversable
+else:  # pragma: no cover
+    from importlib.abc import Traversable
+
+#: ``--algo`` name -> class name exported by :mod:`sb3_lyapunov`.
+ZOO_ALGOS: dict[str, str] = {"lsac": "LSAC", "lcpo": "LCPO", "ssac": "SSAC", "cpo": "CPO"}
+
+#: The package holding the hyperparameter files (the top-level ``zoo_hyperparams/`` folder of the repository).
+HYPERPARAMS_PACKAGE = "sb3_lyapunov.zoo_hyperparams"
+
+_PATCHED_MARK = "_sb3_lyapunov_default_config"
+
+
+def hyperparams_file(algo: str) -> Traversable:
+    """
+    This package's RL Zoo hyperparameter file of an algorithm (it may not exist, e.g. for ``ppo``).
+
+    :param algo: The ``--algo`` name, e.g. ``"lsac"`` or ``"sac"``.
+    :return: The resource ``zoo_hyperparams/<algo>.yml``.
+    """
+    return files(HYPERPARAMS_PACKAGE) / f"{algo}.yml"
+
+
+def default_config(algo: str, env_id: str) -> str | None:
+    """
+    The hyperparameter file RL Zoo should read when the user gives no ``-conf``.
+
+    For this package's algorithms, always this package's file. For the zoo's own algorithms, this
+    package's file only when it has an entry for ``env_id`` (``sac`` on the safe environments, for the
+    baseline comparison); otherwise None, and the zoo keeps its own file.
+
+    :param algo: The ``--algo`` name.
+    :param env_id: The ``--env`` id.
+    :return: A file-system path, or None.
+    :raises FileNotFoundError: If the file of one of this package's algorithms is missing from the installation.
+    """
+    resource = hyperparams_file(algo)
+    if algo not in ZOO_ALGOS:
+        if not resource.is_file():
+            return None
+        entries = yaml.safe_load(resource.read_text(encoding="utf-8")) or {}
+        if env_id not in entries:
+            return None
+    elif not resource.is_file():
+        raise FileNotFoundError(f"sb3-lyapunov's hyperparameter file {algo}.yml is missing from {HYPERPARAMS_PACKAGE}")
+    if not isinstance(resource, pathlib.Path):
+        raise RuntimeError(
+            f"sb3-lyapunov is installed in a way that does not put {algo}.yml on the file system ({resource!r}); "
+            "RL Zoo opens hyperparameter files by path: pass `-conf <file>`."
+        )
+    return os.fspath(resource)
+
+
+def algorithm_class(algo: str) -> type:
+    """
+    The class of one of this package's algorithms.
+
+    :param algo: One of :data:`ZOO_ALGOS`.
+    :return: The algorithm class.
+    :raises KeyError: If ``algo`` is not one of this package's algorithms.
+    """
+    if algo not in ZOO_ALGOS:
+        raise KeyError(f"{algo!r} is not an sb3-lyapunov algorithm; choose one of {sorted(ZOO_ALGOS)}")
+    module = importlib.import_module("sb3_lyapunov")
+    return getattr(module, ZOO_ALGOS[algo])
+
+
+def patch_utils(module: ModuleType) -> None:
+    """
+    Add this package's algorithms to ``rl_zoo3.utils.ALGOS`` (in place).
+
+    :param module: The module ``rl_zoo3.utils``.
+    :raises ImportError: Naming every algorithm that could not be imported (the others are registered).
+    """
+    errors = []
+    for algo in ZOO_ALGOS:
+        try:
+            module.ALGOS[algo] = algorithm_class(algo)
+        except (ImportError, AttributeError) as exc:
+            errors.append(f"{algo}: {type(exc).__name__}: {exc}")
+    if errors:
+        raise ImportError("could not import " + "; ".join(errors))
+
+
+def patch_hyperparams_opt(module: ModuleType) -> None:
+    """
+    Add this package's Optuna samplers and converters to ``rl_zoo3.hyperparams_opt`` (in place).
+
+    :param module: The module ``rl_zoo3.hyperparams_opt``.
+    """
+    from sb3_lyapunov.rl_zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+
+    module.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
+    module.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
+
+
+def patch_exp_manager(module: ModuleType) -> None:
+    """
+    Make ``rl_zoo3.exp_manager.ExperimentManager`` default to this package's hyperparameter files.
+
+    Only the default changes: an explicit ``config`` (``-conf``) is always used as given.
+
+    :param module: The module ``rl_zoo3.exp_manager``.
+    """
+    manager_cls = module.ExperimentManager
+    original_init = manager_cls.__init__
+    if getattr(original_init, _PATCHED_MARK, False):
+        return
+    signature = inspect.signature(original_init)
+
+    @functools.wraps(original_init)
+    def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+        original_init(self, *args, **kwargs)
+        if not signature.bind(self, *args, **kwargs).arguments.get("config"):
+            config = default_config(self.algo, self.env_name.gym_id)
+            if config is not None:
+                self.config = config
+
+    setattr(__init__, _PATCHED_MARK, True)
+    manager_cls.__init__ = __init__
+
+
+def apply_patches() -> None:
+    """
+    Import ``rl_zoo3``'s utils, hyperparams_opt and exp_manager and patch them (idempotent).
+
+    The explicit equivalent of the start-up hook, for environments where it does not run.
+    """
+    patch_utils(importlib.import_module("rl_zoo3.utils"))
+    patch_hyperparams_opt(importlib.import_module("rl_zoo3.hyperparams_opt"))
+    patch_exp_manager(importlib.import_module("rl_zoo3.exp_manager"))
+
+
+__all__ = [
+    "HYPERPARAMS_PACKAGE",
+    "ZOO_ALGOS",
+    "algorithm_class",
+    "apply_patches",
+    "default_config",
+    "hyperparams_file",
+    "patch_exp_manager",
+    "patch_hyperparams_opt",
+    "patch_utils",
+]
