@@ -1,0 +1,124 @@
+"""CPO: the episode-cost constraint by hand, defaults, validation, save/load, short learning runs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from torch import nn
+
+from sb3_lyapunov import CPO
+from sb3_lyapunov.common.cost import CostInfoWrapper
+from sb3_lyapunov.common.trust_region import DualCase
+from sb3_lyapunov.cpo.policies import CPOPolicy
+from sb3_lyapunov.lcpo import SafeTrustRegionAlgorithm
+
+
+def pendulum():
+    return CostInfoWrapper(gym.make("Pendulum-v1"), cost_fn=lambda obs, action, info: max(abs(float(obs[2])) - 1.0, 0.0))
+
+
+def small(env, **kwargs):
+    kwargs = {"n_steps": 200, "batch_size": 100, "n_critic_updates": 2, "seed": 0, "device": "cpu", **kwargs}
+    return CPO("MlpPolicy", env, **kwargs)
+
+
+def test_shares_the_trust_region_core_and_has_a_cost_value_network():
+    model = CPO("MlpPolicy", pendulum(), device="cpu")
+    assert isinstance(model, SafeTrustRegionAlgorithm)
+    assert isinstance(model.policy, CPOPolicy)
+    layers = [m for m in model.policy.safety_critic.modules() if isinstance(m, nn.Linear)]
+    assert [layer.out_features for layer in layers] == [256, 128, 1]
+    assert model.policy.safety_output == "linear"
+    assert model.cost_limit == 10.0 and model.cost_gamma == 0.99 and model.target_kl == 0.01
+
+
+def test_constraint_by_hand():
+    model = small(pendulum(), cost_limit=10.0)
+    model._rollout_episode_costs, model._rollout_episode_lengths = [12.0, 8.0, 16.0], [10, 10, 10]
+    cost_advantages = th.tensor([1.0, 2.0])
+    samples = type("Samples", (), {"cost_advantages": cost_advantages})()
+    constraint = model._constraint(samples)  # type: ignore[arg-type]
+    ratio = th.tensor([1.1, 0.9], requires_grad=True)
+    value = constraint.value_fn(ratio)
+    # h = (J_C - d) / T = (12 - 10) / 10 = 0.2;  + mean[(rho - 1) A_c] = (0.1 * 1 - 0.1 * 2) / 2 = -0.05
+    assert value.item() == pytest.approx(0.15)
+    assert constraint.value_fn(th.ones(2)).item() == pytest.approx(0.2)
+    (grad,) = th.autograd.grad(value, ratio)
+    assert th.allclose(grad, cost_advantages / 2)
+    assert constraint.info["episode_cost_estimate"] == pytest.approx(12.0)
+
+
+def test_running_episodes_stand_in_when_none_ended():
+    model = small(pendulum())
+    model._rollout_episode_costs, model._rollout_episode_lengths = [], []
+    model._episode_cost_acc, model._episode_len_acc = np.array([3.0, 5.0]), np.array([40, 60])
+    assert model.episode_cost_estimate() == (4.0, 50.0)
+
+
+def test_cost_value_network_is_used_at_every_step():
+    model = small(pendulum())
+    model.learn(200)
+    assert np.abs(model.rollout_buffer.cost_values).max() > 0
+    logs = model.logger.name_to_value
+    assert "train/cost_value_loss" in logs and np.isfinite(logs["train/cost_value_loss"])
+    assert logs["train/episode_length_estimate"] == 200  # Pendulum's episodes: 200 steps
+
+
+def test_violated_limit_takes_a_restoring_step():
+    model = small(pendulum(), cost_limit=0.0, n_steps=400)
+    model.learn(400)
+    logs = model.logger.name_to_value
+    assert logs["train/constraint_value"] > 0
+    assert logs["train/dual_case"] in (DualCase.RECOVERY, DualCase.PARTLY_FEASIBLE_INFEASIBLE_START)
+    assert logs["train/line_search_success"] == 1.0
+    assert logs["train/constraint_value_after"] < logs["train/constraint_value"]
+
+
+def test_loose_limit_is_a_feasible_step():
+    model = small(pendulum(), cost_limit=1e6)
+    model.learn(200)
+    assert model.logger.name_to_value["train/dual_case"] == DualCase.TRUST_REGION_FEASIBLE
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"cost_limit": -1.0}, "cost_limit"),
+        ({"cost_limit": float("nan")}, "cost_limit"),
+        ({"cost_gamma": 1.5}, "cost_gamma"),
+        ({"cost_gae_lambda": 2.0}, "cost_gae_lambda"),
+        ({"cost_value_learning_rate": 0.0}, "safety_critic_learning_rate"),
+    ],
+)
+def test_bad_hyperparameters_are_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        small(pendulum(), **kwargs)
+
+
+def test_save_load_round_trip(tmp_path):
+    model = small(pendulum(), cost_limit=3.0)
+    model.learn(200)
+    obs = np.random.default_rng(0).normal(size=(6, 3)).astype(np.float32)
+    path = tmp_path / "cpo.zip"
+    model.save(path)
+    loaded = CPO.load(path, env=pendulum(), device="cpu")
+    assert loaded.cost_limit == 3.0
+    assert np.allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    with th.no_grad():
+        assert th.allclose(
+            loaded.policy.predict_safety_critic(th.as_tensor(obs)), model.policy.predict_safety_critic(th.as_tensor(obs))
+        )
+    for name in ("optimizer", "safety_critic_optimizer"):
+        saved, restored = getattr(model.policy, name).state_dict(), getattr(loaded.policy, name).state_dict()
+        assert len(saved["state"]) > 0
+        for key, state in saved["state"].items():
+            assert th.equal(state["exp_avg_sq"], restored["state"][key]["exp_avg_sq"])
+
+
+@pytest.mark.parametrize(
+    "env_id", ["CartPoleSafe-v0", "PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0", "QuadrotorSafe-v0"]
+)
+def test_short_learn_on_every_safe_env(env_id):
+    model = small(gym.make(env_id), n_steps=128, batch_size=64, n_critic_updates=1)
+    model.learn(256)
+    assert model.logger.name_to_value["train/n_updates"] == 2
