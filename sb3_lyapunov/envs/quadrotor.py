@@ -39,6 +39,7 @@ KD_ATTITUDE = 300.0
 
 #: Bounds of the policy's action (relative change of the desired position and velocity).
 ACTION_BOUNDS = (0.1, 0.1, 0.04, 0.1, 0.1, 0.04)
+_ACTION_SCALE = np.array(ACTION_BOUNDS)
 
 #: Start of the helix, where the quadrotor starts.
 START_POSITION = (5.0, 0.0, 0.0)
@@ -261,7 +262,7 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         :param action: ``[dx, dy, dz, dvx, dvy, dvz]`` in metres and m/s (already scaled to the bounds).
         :return: Commanded ``(F, Mx, My, Mz)`` before rotor mixing.
         """
-        dx, dy, dz, dvx, dvy, dvz = (float(v) for v in action)
+        dx, dy, dz, dvx, dvy, dvz = np.asarray(action, dtype=np.float64).tolist()
         # a_cmd = Kd (v_des - v) + Kp (p_des - p) with p_des = p + a[0:3], v_des = v + a[3:6]
         acc_x = KD[0] * dvx + KP[0] * dx
         acc_y = KD[1] * dvy + KP[1] * dy
@@ -331,7 +332,7 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         :return: Observation, reward ``1 - |d|``, terminated (``|d| > termination_distance``), truncated
             (always False: the TimeLimit truncates), info with ``cost``, ``violation`` and ``distance`` ``|d|``.
         """
-        scaled = as_action(action, (6,), type(self).__name__) * ACTION_BOUNDS
+        scaled = as_action(action, (6,), type(self).__name__) * _ACTION_SCALE
         thrust, mx, my, mz = self.controller(scaled)
         thrust, mx, my = rotor_mixing(thrust, mx, my)  # Mz is not mixed (nor limited), as in the MATLAB code
         if self._impulse != 0.0:

@@ -61,12 +61,14 @@ def as_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarray:
     :raises ValueError: If the action has the wrong size or is not finite.
     """
     array = np.asarray(action, dtype=np.float64)
-    if array.size != math.prod(shape):
-        raise ValueError(f"{env_name}.step expects an action of shape {shape}, got shape {array.shape}")
-    array = array.reshape(shape)
-    if not np.all(np.isfinite(array)):
+    if array.shape != shape:
+        if array.size != math.prod(shape):
+            raise ValueError(f"{env_name}.step expects an action of shape {shape}, got shape {array.shape}")
+        array = array.reshape(shape)
+    # A sum is much cheaper than isfinite on tiny arrays; a non-finite sum is checked element-wise (overflow).
+    if not math.isfinite(array.sum()) and not np.isfinite(array).all():
         raise ValueError(f"{env_name}.step got a non-finite action {array}")
-    return np.clip(array, -1.0, 1.0)
+    return array.clip(-1.0, 1.0)
 
 
 def recovery_magnitude(options: dict[str, Any] | None, env_name: str, allowed: Iterable[str] = ()) -> float | None:
