@@ -1,0 +1,107 @@
+"""
+Off-policy throughput: environment steps per second of LSAC and SSAC against SB3's SAC, in the same run.
+
+Usage (from a temporary directory: MuJoCo envs are constructed here)::
+
+    nice python benchmarks/throughput.py                       # HalfCheetahSafe-v0 and CartPoleSafe-v0
+    python benchmarks/throughput.py --steps 1500 --rounds 3 --env-ids HalfCheetahSafe-v0
+
+Every algorithm does one gradient step per environment step (``train_freq=1``, ``gradient_steps=1``) with
+the paper's networks (256 x 256, batch 256; LSAC's edge minibatch also 256), on one torch thread.
+Each model first collects ``--learning-starts`` random steps and trains ``--warmup`` steps (untimed), then
+the algorithms take turns, ``--rounds`` times, timing ``--steps`` training steps each; the median of its
+rounds is an algorithm's figure, and the ratios to SAC are printed. Taking turns spreads the noise of a
+shared CPU over all algorithms. On HalfCheetahSafe-v0 the cost threshold is lowered (``velocity_limit``,
+default 0.5) so that random exploration reaches the edge set and LSAC runs its full update (its edge
+buffer size is printed; with an empty edge buffer LSAC would step as plain SAC).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_lyapunov import LSAC, SSAC
+from sb3_lyapunov.common.logging import CostLoggerCallback
+
+ALGOS = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
+
+
+def make_env(env_id: str, velocity_limit: float) -> gym.Env:
+    """
+    :param env_id: Environment id.
+    :param velocity_limit: Cost threshold of the MuJoCo velocity tasks.
+    :return: The environment.
+    """
+    if env_id in ("HalfCheetahSafe-v0", "AntSafe-v0"):
+        return gym.make(env_id, velocity_limit=velocity_limit)
+    return gym.make(env_id)
+
+
+def timed_learn(model: BaseAlgorithm, steps: int, name: str) -> float:
+    """
+    :param model: A model that has already started learning.
+    :param steps: Environment steps to time.
+    :param name: The algorithm's name (SB3's SAC gets the cost logger, as ours log costs themselves).
+    :return: Environment steps per second.
+    """
+    callback = CostLoggerCallback() if name == "sac" else None
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False, callback=callback)
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env-ids", nargs="+", default=["HalfCheetahSafe-v0", "CartPoleSafe-v0"])
+    parser.add_argument("--algos", nargs="+", default=["sac", "lsac", "ssac"], choices=sorted(ALGOS))
+    parser.add_argument("--steps", type=int, default=500, help="timed steps per round")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--warmup", type=int, default=100, help="untimed training steps before timing")
+    parser.add_argument("--velocity-limit", type=float, default=0.5)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    for env_id in args.env_ids:
+        models: dict[str, BaseAlgorithm] = {}
+        for name in args.algos:
+            model = ALGOS[name](
+                "MlpPolicy",
+                make_env(env_id, args.velocity_limit),
+                learning_starts=args.learning_starts,
+                batch_size=256,
+                train_freq=1,
+                gradient_steps=1,
+                seed=args.seed,
+                verbose=0,
+            )
+            callback = CostLoggerCallback() if name == "sac" else None
+            model.learn(args.learning_starts + args.warmup, callback=callback)
+            models[name] = model
+        speeds: dict[str, list[float]] = {name: [] for name in args.algos}
+        for _ in range(args.rounds):
+            for name, model in models.items():
+                speeds[name].append(timed_learn(model, args.steps, name))
+        medians = {name: statistics.median(values) for name, values in speeds.items()}
+        print(f"{env_id}: {args.rounds} rounds x {args.steps} steps, 1 gradient step per env step, 1 torch thread")
+        for name in args.algos:
+            rounds = ", ".join(f"{value:.1f}" for value in speeds[name])
+            extra = ""
+            if isinstance(models[name], LSAC):
+                extra = f"  (edge buffer {models[name].replay_buffer.edge_size} transitions)"  # type: ignore[union-attr]
+            print(f"  {name:5s} {medians[name]:7.1f} steps/s  [rounds: {rounds}]{extra}")
+        if "sac" in medians:
+            ratios = ", ".join(f"{name}/sac = {medians[name] / medians['sac']:.3f}" for name in args.algos if name != "sac")
+            print(f"  ratios: {ratios}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
