@@ -4,6 +4,7 @@ import os
 
 from sb3_lyapunov.cpo import CPO
 from sb3_lyapunov.envs import register_envs
+from sb3_lyapunov.evaluation import SafetyEvalCallback, UUBCertificateCallback, certify_uub, evaluate_recovery, evaluate_safety
 from sb3_lyapunov.lcpo import LCPO
 from sb3_lyapunov.lsac import LSAC
 from sb3_lyapunov.ssac import SSAC
@@ -15,4 +16,16 @@ with open(version_file) as file_handler:
 
 register_envs()
 
-__all__ = ["CPO", "LCPO", "LSAC", "SSAC", "__version__", "register_envs"]
+__all__ = [
+    "CPO",
+    "LCPO",
+    "LSAC",
+    "SSAC",
+    "SafetyEvalCallback",
+    "UUBCertificateCallback",
+    "__version__",
+    "certify_uub",
+    "evaluate_recovery",
+    "evaluate_safety",
+    "register_envs",
+]

@@ -364,7 +364,7 @@ def certificate_from_episodes(
         col = np.maximum(k - 1, 0)
         scale = np.where(k > 0, 1.0 / np.maximum(k, 1), 0.0) / n_ep
         lhs = np.einsum("be,eb->b", weights, d_cum[:, col]) * scale
-        rhs = -alpha3 * np.einsum("be,eb->b", weights, r_cum[:, col]) * scale
+        rhs = -alpha3 * np.einsum("be,eb->b", weights, r_cum[:, col]) * scale + 0.0  # + 0.0: no "-0" in reports
         with np.errstate(invalid="ignore"):
             a1 = np.where(present, ratio_min[None, :], np.inf)
             a1 = np.where(np.isnan(a1), np.inf, a1).min(axis=1)
