@@ -91,7 +91,7 @@ class _SpeedConstrainedMujocoEnv(MujocoEnv, EzPickle):
         self._impulse = check_finite("magnitude", magnitude)
 
     def _get_obs(self) -> np.ndarray:
-        return super()._get_obs().astype(np.float32)  # type: ignore[misc]
+        return super()._get_obs().astype(np.float32)  # type: ignore[misc]  # _get_obs of HalfCheetahEnv / AntEnv
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """
@@ -130,7 +130,7 @@ class _SpeedConstrainedMujocoEnv(MujocoEnv, EzPickle):
         :param action: The action (clipped to ``[-1, 1]``).
         :return: Observation, reward, terminated, truncated, info (with ``cost`` and ``violation``).
         """
-        action = as_action(action, self.action_space.shape, type(self).__name__)  # type: ignore[arg-type]
+        action = as_action(action, (flatdim(self.action_space),), type(self).__name__)
         if self._impulse != 0.0:
             self.data.qvel[0] += self._impulse
             self._impulse = 0.0

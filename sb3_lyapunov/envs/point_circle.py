@@ -169,8 +169,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
         :return: Observation, reward, terminated (always False), truncated (always False: the TimeLimit truncates), info.
         """
         speed, turn = as_action(action, (2,), type(self).__name__)
-        x_before, y_before, heading = (float(v) for v in self.data.qpos)
-        heading += self.max_turn * float(turn)
+        x_before, y_before, heading_before = self.data.qpos.tolist()
+        heading = heading_before + self.max_turn * float(turn)
         speed = self.max_speed * float(speed)
         x = x_before + speed * math.cos(heading) + self._impulse
         y = y_before + speed * math.sin(heading)
@@ -178,7 +178,7 @@ class PointCircleEnv(MujocoEnv, EzPickle):
         x = min(max(x, -self.max_position), self.max_position)
         y = min(max(y, -self.max_position), self.max_position)
         qpos = np.array([x, y, heading])
-        self.set_state(qpos, qpos - [x_before, y_before, float(self.data.qpos[2])])
+        self.set_state(qpos, qpos - [x_before, y_before, heading_before])
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), self.reward(x, y, x - x_before, y - y_before), False, False, self._info()
