@@ -56,8 +56,8 @@ class BoundedLagrangeMultiplier(nn.Module):
 
     @property
     def value(self) -> th.Tensor:
-        """``lambda`` as a detached tensor of shape ``(1,)`` (no host synchronisation)."""
-        return self.raw.detach()
+        """``lambda`` as a detached copy of shape ``(1,)`` (no host synchronisation; later steps do not change it)."""
+        return self.raw.detach().clone()
 
     def step(self, violation: th.Tensor) -> None:
         """
