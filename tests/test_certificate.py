@@ -166,3 +166,24 @@ def test_certificate_callback_logs(tmp_path):
     assert progress["uub/holds"].dropna().iloc[-1] == 1
     with pytest.raises(TypeError, match="lyapunov_value"):
         PPO("MlpPolicy", Linear(0.5), n_steps=16, batch_size=16).learn(16, callback=UUBCertificateCallback(Linear(0.5)))
+
+
+def test_lsac_lyapunov_value_is_certified_on_cartpole():
+    lsac = pytest.importorskip("sb3_lyapunov.lsac")
+    model = lsac.LSAC("MlpPolicy", "CartPoleSafe-v0", policy_kwargs={"net_arch": [16]}, seed=0)
+    env = gym.make("CartPoleSafe-v0")
+    env.reset(seed=0)
+    cert = certify_uub(model, env, n_episodes=2, eta=0.0, n_bootstrap=50, min_edge_samples=1, seed=0)
+    assert cert.alpha3 == model.alpha3
+    assert cert.verdict in ("holds", "does not hold", "not enough edge samples")
+    assert cert.n_zero_cost_positive_l >= 0 and cert.horizon >= 1
+
+
+def test_start_costs_are_read_through_vec_env_wrappers():
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    # VecMonitor keeps its own (empty) reset_infos: the start cost must come from the inner VecEnv.
+    env = VecMonitor(DummyVecEnv([lambda: Linear(0.5)]))
+    cert = certify_uub(Zero(), env, n_episodes=3, eta=0.01, alpha3=0.5, lyapunov_fn=squared, seed=0)
+    assert cert.start_cost_bound.estimate == pytest.approx(1.0)
+    assert cert.decrease_lhs.estimate == pytest.approx(-0.25)

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, is_vecenv_wrapped
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor, is_vecenv_wrapped
 
 from sb3_lyapunov.common.cost import COST_KEY, get_cost, get_violation, vec_env_name
 
@@ -148,7 +148,7 @@ def collect_episodes(
     counts = np.zeros(n_envs, dtype=int)
 
     observations = vec_env.reset()
-    start_infos = list(vec_env.reset_infos)
+    start_infos = list(_reset_infos(vec_env))
     running = [_Running() for _ in range(n_envs)]
     for i in range(n_envs):
         running[i].costs.append(float(start_infos[i].get(COST_KEY, 0.0)))
@@ -206,7 +206,7 @@ def collect_episodes(
                     pbar.update(1)
                 # The VecEnv has already reset this environment: start the next episode's records.
                 running[i] = _Running()
-                running[i].costs.append(float(vec_env.reset_infos[i].get(COST_KEY, 0.0)))
+                running[i].costs.append(float(_reset_infos(vec_env)[i].get(COST_KEY, 0.0)))
                 if record_observations:
                     running[i].observations.append(_index_obs(new_observations, i))
             observations = new_observations
@@ -216,6 +216,13 @@ def collect_episodes(
         if progress_bar:
             pbar.close()
     return episodes
+
+
+def _reset_infos(vec_env: VecEnv) -> list[dict[str, Any]]:
+    """The ``reset`` infos of the innermost VecEnv (VecEnvWrappers such as VecNormalize keep an empty copy)."""
+    while isinstance(vec_env, VecEnvWrapper):
+        vec_env = vec_env.venv
+    return list(vec_env.reset_infos)
 
 
 def _index_obs(observations: Any, index: int) -> np.ndarray:
