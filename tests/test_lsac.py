@@ -258,6 +258,24 @@ def test_discrete_actions_are_rejected():
         LSAC("MlpPolicy", env)
 
 
+class DictObsEnv(gym.Env):
+    observation_space = gym.spaces.Dict({"x": gym.spaces.Box(-1.0, 1.0, shape=(2,))})
+    action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,))
+
+    def reset(self, *, seed=None, options=None):
+        return self.observation_space.sample(), {"cost": 0.0}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {"cost": 0.0}
+
+
+def test_dict_observations_are_rejected():
+    with pytest.raises(ValueError, match="dict observation space"):  # SB3's own check
+        LSAC("MlpPolicy", DictObsEnv())
+    with pytest.raises(ValueError, match="MultiInputPolicy"):  # not among LSAC's policy aliases
+        LSAC("MultiInputPolicy", DictObsEnv())
+
+
 def test_missing_cost_names_the_env():
     model = LSAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=10, policy_kwargs=SMALL)
     with pytest.raises(MissingCostError, match="Pendulum-v1"):

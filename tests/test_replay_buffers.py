@@ -177,14 +177,15 @@ class ToyCostEnv(gym.Env):
     observation_space = OBS_SPACE
     action_space = ACT_SPACE
 
-    def __init__(self, length: int) -> None:
+    def __init__(self, length: int, reset_cost_prob: float = 0.3) -> None:
         self.length = length
+        self.reset_cost_prob = reset_cost_prob
         self.t = 0
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.t = 0
-        return np.zeros(1, dtype=np.float32), {"cost": float(self.np_random.random() < 0.3)}
+        return np.zeros(1, dtype=np.float32), {"cost": float(self.np_random.random() < self.reset_cost_prob)}
 
     def step(self, action):
         self.t += 1
@@ -252,3 +253,18 @@ def test_edge_set_built_by_learning_matches_the_episodes():
         for end in ends:
             if end + 1 < len(costs):
                 assert buffer.in_edge[end + 1, env_idx] == float(reset_flags[end + 1][env_idx])
+
+
+def test_every_episode_start_takes_its_reset_cost_first_one_included():
+    from sb3_lyapunov import LSAC
+
+    model = LSAC(
+        "MlpPolicy", ToyCostEnv(4, reset_cost_prob=1.0), buffer_size=100, learning_starts=1000, policy_kwargs={"net_arch": [8]}
+    )
+    model.learn(12)
+    np.testing.assert_array_equal(model.replay_buffer.in_edge[[0, 4, 8], 0], [1.0, 1.0, 1.0])
+    model = LSAC(
+        "MlpPolicy", ToyCostEnv(4, reset_cost_prob=0.0), buffer_size=100, learning_starts=1000, policy_kwargs={"net_arch": [8]}
+    )
+    model.learn(12)
+    np.testing.assert_array_equal(model.replay_buffer.in_edge[[0, 4, 8], 0], [0.0, 0.0, 0.0])
