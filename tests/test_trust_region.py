@@ -180,6 +180,13 @@ def test_objective_parallel_to_constraint_stops_on_the_boundary():
     assert np.allclose(sol.step.numpy(), [0.05, 0.0], atol=1e-9)
 
 
+def test_constraint_gradient_of_negligible_h_norm_counts_as_zero():
+    # b^T b > eps but b^T H^-1 b <= eps: the constraint cannot change within the trust region
+    sol = _solve([1.0, 0.0], [0.0, 1e-3], 0.3, np.diag([1.0, 1e3]))
+    assert sol.case == DualCase.ZERO_CONSTRAINT_GRADIENT
+    assert np.allclose(sol.step.numpy(), [RADIUS, 0.0])
+
+
 def test_dual_rejects_bad_input():
     z = th.zeros(2)
     with pytest.raises(ValueError, match="NaN"):
@@ -190,6 +197,9 @@ def test_dual_rejects_bad_input():
         solve_trust_region_dual(z, z, 0.0, z, z, 0.0)
     with pytest.raises(ValueError, match="finite"):
         solve_trust_region_dual(z, z, math.inf, z, z, DELTA)
+    one = th.tensor([1.0, 0.0])
+    with pytest.raises(ValueError, match="not positive definite"):
+        solve_trust_region_dual(one, one, 0.0, one, -one, DELTA)
 
 
 def test_line_search_accepts_the_first_feasible_step():

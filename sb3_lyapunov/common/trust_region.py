@@ -40,8 +40,8 @@ class DualCase(IntEnum):
       does not: step from the dual's ``lam*, nu*``.
     - ``TRUST_REGION_FEASIBLE`` (3): every point of the trust region satisfies the linearised constraint
       (``h < 0`` and ``h^2 / s >= 2 delta``): TRPO step ``sqrt(2 delta / q) H^-1 g``.
-    - ``ZERO_CONSTRAINT_GRADIENT`` (4): ``b`` is (numerically) zero, e.g. an empty edge set: the constraint
-      cannot move to first order; TRPO step.
+    - ``ZERO_CONSTRAINT_GRADIENT`` (4): ``b`` (or ``s = b^T H^-1 b``) is numerically zero, e.g. an empty edge set:
+      the constraint cannot move to first order; TRPO step.
     """
 
     RECOVERY = 0
@@ -100,8 +100,8 @@ def solve_trust_region_dual(
     :param hinv_g: ``H^-1 g`` (conjugate gradient solution).
     :param hinv_b: ``H^-1 b``.
     :param target_kl: Trust-region size ``delta``.
-    :param eps: Numerical tolerance: ``b^T b <= eps`` counts as a zero constraint gradient, ``q <= eps`` as a
-        zero objective gradient (zero step when the constraint allows it).
+    :param eps: Numerical tolerance: ``b^T b <= eps`` or ``s = b^T H^-1 b <= eps`` counts as a zero constraint
+        gradient, ``q <= eps`` as a zero objective gradient (zero step when the constraint allows it).
     :return: The step, the case and the multipliers.
     """
     _check_dual_inputs(g, b, hinv_g, hinv_b, h, target_kl)
@@ -117,12 +117,13 @@ def solve_trust_region_dual(
 
     if float(b @ b) <= eps:
         return trpo_step(DualCase.ZERO_CONSTRAINT_GRADIENT)
-
     r = float(g @ hinv_b)
     s = float(b @ hinv_b)
+    if s < -eps:
+        raise ValueError(f"b^T H^-1 b = {s} < 0: the Fisher-vector product (or its inverse) is not positive definite")
     if s <= eps:
-        # H is positive definite, so s > 0 whenever b != 0; a non-positive s means H^-1 b is unusable.
-        raise ValueError(f"b^T H^-1 b = {s} <= 0 although b != 0: the Fisher-vector product is not positive definite")
+        # The constraint can change by at most sqrt(2 delta s) inside the trust region: numerically constant.
+        return trpo_step(DualCase.ZERO_CONSTRAINT_GRADIENT)
     slack = 2.0 * delta - h**2 / s  # "B" of Achiam's appendix: > 0 iff the constraint's boundary cuts the region
 
     if h > 0 and slack <= 0:
