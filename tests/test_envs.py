@@ -52,7 +52,8 @@ def test_checkers_pass_without_warnings(env_id):
     env = gym.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check_env(env.unwrapped, skip_render_check=True)
+        # The MuJoCo envs' render modes need an OpenGL context (see test_mujoco_envs_render_rgb_array).
+        gym_check_env(env.unwrapped, skip_render_check=env_id in MUJOCO_IDS)
         sb3_check_env(env.unwrapped)
     env.close()
 
@@ -402,3 +403,19 @@ def test_mujoco_envs_render_rgb_array(env_id, monkeypatch):
     env.close()
     assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
     assert frame.std() > 0  # not a blank image
+
+
+@pytest.mark.parametrize(("env_id", "shape"), [("CartPoleSafe-v0", (200, 600, 3)), ("QuadrotorSafe-v0", (240, 480, 3))])
+def test_pure_python_envs_render_rgb_array(env_id, shape):
+    # SB3's make_vec_env creates environments from their id with render_mode="rgb_array".
+    env = gym.make(env_id, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    env.unwrapped.apply_impulse(20.0)
+    for _ in range(10):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    second = env.render()
+    assert first.shape == shape and first.dtype == np.uint8
+    assert first.std() > 0 and not np.array_equal(first, second)  # something drawn, and it moved
+    with pytest.raises(ValueError, match="render_mode"):
+        type(env.unwrapped)(render_mode="human")

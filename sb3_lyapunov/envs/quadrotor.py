@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_lyapunov.envs.rendering import Canvas
 from sb3_lyapunov.envs.utils import as_action, check_finite, recovery_magnitude, unbounded_box
 
 #: Physical parameters of the Crazyflie in ``yrlu/quadrotor`` (``crazyflie.m``).
@@ -180,10 +181,11 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     :param termination_distance: Tracking error that ends the episode (metres), ``None`` for never.
     :param dt: Control and integration step (seconds).
     :param integrator: ``"euler"`` (default, the authors' port) or ``"rk4"``.
-    :param render_mode: Not supported (must be ``None``).
+    :param render_mode: ``None`` or ``"rgb_array"``: a top view (the helix's circle, the reference in red,
+        the quadrotor in black) beside a side view ``x``-``z`` (the safe band ``|z| <= safe_z`` in green).
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 200}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 200}
 
     def __init__(
         self,
@@ -195,8 +197,8 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
-        if render_mode is not None:
-            raise ValueError(f"QuadrotorSafeEnv has no render modes, got render_mode={render_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"QuadrotorSafeEnv supports render_mode None or 'rgb_array', got {render_mode!r}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         self.safe_z = check_finite("safe_z", safe_z, minimum=0.0)
@@ -348,3 +350,27 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError(f"QuadrotorSafeEnv diverged at t = {self.time:.3f} s: state {self._s}")
         terminated = self.termination_distance is not None and distance > self.termination_distance
         return self._obs(reference), 1.0 - distance, terminated, False, self._info(distance)
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """
+        Draw the current state (``render_mode="rgb_array"``).
+
+        :return: An RGB image of shape ``(240, 480, 3)``, or ``None`` without a render mode.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("QuadrotorSafeEnv.render() called without a render_mode; pass render_mode='rgb_array'.")
+            return None
+        x, y, z = self._s[0:3]
+        ref_x, ref_y, ref_z = helix_reference(self.time)
+        top = Canvas(240, 240, x_range=(-6.5, 6.5), y_range=(-6.5, 6.5))
+        top.disc(0.0, 0.0, 5.05, (210, 210, 210))
+        top.disc(0.0, 0.0, 4.95, (255, 255, 255))  # the helix seen from above: a circle of radius 5
+        top.disc(ref_x, ref_y, 0.25, (200, 60, 60))
+        top.disc(x, y, 0.18, (20, 20, 20))
+        side = Canvas(240, 240, x_range=(-6.5, 6.5), y_range=(-0.5, 3.0))
+        side.rectangle(-6.5, -self.safe_z, 6.5, self.safe_z, (225, 245, 225))  # safe band
+        side.segment(-6.5, 0.0, 6.5, 0.0, 0.01, (0, 0, 0))
+        pixel_x, pixel_z = 13.0 / 240, 3.5 / 240  # the side view's axes have different scales: square markers
+        side.rectangle(ref_x - 5 * pixel_x, ref_z - 5 * pixel_z, ref_x + 5 * pixel_x, ref_z + 5 * pixel_z, (200, 60, 60))
+        side.rectangle(x - 3 * pixel_x, z - 3 * pixel_z, x + 3 * pixel_x, z + 3 * pixel_z, (20, 20, 20))
+        return np.hstack([top.image, side.image])
