@@ -427,3 +427,16 @@ def test_zoo_optimize_with_sqlite_storage(tmp_path):
     for trial in study.trials:
         assert {"alpha3", "lyapunov_candidate", "lyapunov_learning_rate", "target_entropy"} <= set(trial.params)
         assert -2.0 <= trial.params["target_entropy"] <= -0.25  # CartPoleSafe has one action
+    # `--trial-id` reads a stored trial back through our converter.
+    apply_patches()
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    manager = ExperimentManager(
+        argparse.Namespace(), "lsac", "CartPoleSafe-v0", str(tmp_path / "logs"), storage=storage, study_name="s", trial_id=1
+    )
+    hyperparams, _ = manager.read_hyperparameters()
+    stored = study.trials[1].params
+    assert hyperparams["alpha3"] == stored["alpha3"] and hyperparams["lyapunov_candidate"] == stored["lyapunov_candidate"]
+    assert hyperparams["gamma"] == pytest.approx(1.0 - stored["one_minus_gamma"])
+    assert hyperparams["batch_size"] == 2 ** stored["batch_size_pow"]
+    assert hyperparams["gradient_steps"] == hyperparams["train_freq"] == stored["train_freq"]
