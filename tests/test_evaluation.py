@@ -199,3 +199,22 @@ def test_stop_on_safe_reward_during_learn(tmp_path):
     assert model.num_timesteps == 64
     data = np.load(tmp_path / "evaluations.npz")
     assert data["costs"].shape == (3, 1)
+
+
+def test_callback_keeps_sb3_success_rate(tmp_path, monkeypatch):
+    class Goal(Line):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = super().step(action)
+            if terminated or truncated:
+                info["is_success"] = self.x >= 5.0
+            return obs, reward, terminated, truncated, info
+
+    model = PPO("MlpPolicy", Goal(), n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]}, seed=0)
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    callback = SafetyEvalCallback(Monitor(Goal()), n_eval_episodes=2, eval_freq=1, log_path=str(tmp_path), verbose=0)
+    callback.init_callback(model)
+    for speed in (1.0, 0.5):  # x reaches 5 (success) / 2.5 (failure)
+        monkeypatch.setattr(model, "predict", Constant(speed).predict)
+        callback.on_step()
+    np.testing.assert_array_equal(np.load(tmp_path / "evaluations.npz")["successes"], [[True, True], [False, False]])
+    np.testing.assert_allclose(pd.read_csv(tmp_path / "log" / "progress.csv")["eval/success_rate"], [1.0, 0.0])

@@ -22,7 +22,8 @@ class SafetyEvalCallback(EvalCallback):
     At each evaluation it logs, beside ``eval/mean_reward`` and ``eval/mean_ep_length``,
     ``eval/mean_ep_cost`` and ``eval/mean_violations``; ``evaluations.npz`` gets, beside SB3's
     ``timesteps``, ``results`` and ``ep_lengths``, the arrays ``costs`` and ``violations`` (shape
-    ``(n_evaluations, n_eval_episodes)``, per-episode sums). It saves SB3's ``best_model.zip`` (best
+    ``(n_evaluations, n_eval_episodes)``, per-episode sums; and SB3's ``successes`` / ``eval/success_rate``
+    when the env reports ``info["is_success"]``). It saves SB3's ``best_model.zip`` (best
     mean return) and ``best_safe_model.zip``: the best mean return among the evaluations whose mean
     episode cost is at most ``cost_limit``. ``callback_on_new_best`` fires on a new best model, as
     in SB3; ``callback_on_new_best_safe`` on a new best safe model; ``callback_after_eval`` after
@@ -106,6 +107,7 @@ class SafetyEvalCallback(EvalCallback):
         )
         result = SafetyEvalResult.from_episodes(episodes)
         self.last_result = result
+        successes = [bool(ep.is_success) for ep in episodes if ep.is_success is not None]
 
         if self.log_path is not None:
             self.evaluations_timesteps.append(self.num_timesteps)
@@ -113,6 +115,10 @@ class SafetyEvalCallback(EvalCallback):
             self.evaluations_length.append(result.episode_lengths.tolist())
             self.evaluations_costs.append(result.episode_costs.tolist())
             self.evaluations_violations.append(result.episode_violations.tolist())
+            extra: dict[str, list[list[bool]]] = {}
+            if successes:
+                self.evaluations_successes.append(successes)
+                extra["successes"] = self.evaluations_successes
             np.savez(
                 self.log_path,
                 timesteps=self.evaluations_timesteps,
@@ -120,6 +126,7 @@ class SafetyEvalCallback(EvalCallback):
                 ep_lengths=self.evaluations_length,
                 costs=self.evaluations_costs,
                 violations=self.evaluations_violations,
+                **extra,  # type: ignore[arg-type]
             )
 
         self.last_mean_reward = result.mean_return
@@ -135,6 +142,8 @@ class SafetyEvalCallback(EvalCallback):
         self.logger.record("eval/mean_ep_length", result.mean_length)
         self.logger.record("eval/mean_ep_cost", result.mean_cost)
         self.logger.record("eval/mean_violations", result.mean_violations)
+        if successes:
+            self.logger.record("eval/success_rate", float(np.mean(successes)))
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         self.logger.dump(self.num_timesteps)
 

@@ -57,6 +57,7 @@ class EpisodeRecord:
     :param terminated: Whether the episode ended by a true termination (not a time limit).
     :param observations: Shape ``(length + 1, *obs_shape)``, the states ``s_0 .. s_T`` (the last one is
         the VecEnv's ``terminal_observation``); only when asked for.
+    :param is_success: The last step's ``info["is_success"]`` when the env reports one (as SB3's EvalCallback reads it).
     """
 
     episode_return: float
@@ -65,6 +66,7 @@ class EpisodeRecord:
     violations: int
     terminated: bool
     observations: np.ndarray | None = None
+    is_success: bool | None = None
 
     @property
     def cost_sum(self) -> float:
@@ -199,6 +201,7 @@ def collect_episodes(
                         violations=run.violations,
                         terminated=not bool(info.get("TimeLimit.truncated", False)),
                         observations=np.stack(run.observations) if record_observations else None,
+                        is_success=bool(info["is_success"]) if info.get("is_success") is not None else None,
                     )
                 )
                 counts[i] += 1
