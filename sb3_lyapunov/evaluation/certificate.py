@@ -22,7 +22,8 @@ absent) and :math:`s_t` the state step :math:`t` reached (its cost is that step'
   continued by repeating its last state: the process is absorbed there. A failure inside the edge
   set therefore stays in the edge set (it can never count as a recovery) and keeps adding its cost
   to the right side of (2).
-- :math:`\hat N` is the last instant at which any sampled episode is in :math:`\Delta`.
+- :math:`\hat N` is the last instant at which any sampled episode is in :math:`\Delta` (0-indexed: the
+  paper counts from :math:`s_1`, so its :math:`N` is :math:`\hat N + 1`, the number of instants of the window).
 - The window is :math:`t = 0 .. K-1` with :math:`K = \min(\hat N, H-1) + 1` and :math:`H` the longest
   episode's length (the last transition needs a successor state). Per episode,
   :math:`D_e = \frac1K \sum_{t<K} [L(s_{t+1})1_\Delta(s_{t+1}) - L(s_t)1_\Delta(s_t)]` and
