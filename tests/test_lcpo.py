@@ -214,3 +214,15 @@ def test_short_learn_on_every_safe_env(env_id):
     assert logs["train/n_updates"] == 2
     assert int(logs["train/dual_case"]) in {int(c) for c in DualCase}
     assert np.isfinite(logs["train/lyapunov_loss"])
+
+
+def test_several_environments_and_continued_learning():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    model = small(make_vec_env(pendulum, n_envs=2, seed=0), n_steps=32, batch_size=32)
+    model.learn(128)
+    assert model.rollout_buffer.costs.size == 64  # 32 steps x 2 envs
+    assert model.logger.name_to_value["train/n_updates"] == 2
+    assert model._last_in_edge is not None and model._last_in_edge.shape == (2,)
+    model.learn(64, reset_num_timesteps=False)  # continues without resetting the environments
+    assert model.num_timesteps == 192 and model.logger.name_to_value["train/n_updates"] == 3
