@@ -5,8 +5,9 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_lyapunov.common.cost import CostInfoWrapper, MissingCostError, get_cost, get_violation
+from sb3_lyapunov.common.cost import CostInfoWrapper, MissingCostError, get_cost, get_violation, reset_costs
 from sb3_lyapunov.common.edge import check_eta, episode_edge_mask, in_edge_set
 from sb3_lyapunov.common.logging import CostLoggerCallback, EpisodeCostTracker
 
@@ -71,3 +72,15 @@ def test_cost_logger_callback_names_env_without_cost():
     model = PPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=64, n_epochs=1)
     with pytest.raises(MissingCostError, match="Pendulum-v1"):
         model.learn(64, callback=CostLoggerCallback())
+
+
+def test_reset_costs_reads_through_vec_env_wrappers():
+    class StartsOutside(gym.Wrapper):
+        def reset(self, **kwargs):
+            obs, info = self.env.reset(**kwargs)
+            info["cost"] = 2.5
+            return obs, info
+
+    env = VecNormalize(make_vec_env(lambda: StartsOutside(_pendulum_with_cost()), n_envs=2, seed=0))
+    env.reset()
+    np.testing.assert_array_equal(reset_costs(env), [2.5, 2.5])

@@ -141,9 +141,10 @@ def reset_costs(env: VecEnv) -> np.ndarray:
     The cost of the states each environment of a VecEnv was last reset to (``reset``'s ``info["cost"]``).
 
     A reset that reports no cost counts as 0 (the initial state is then outside the edge set):
-    only ``step`` infos are required to carry the cost.
+    only ``step`` infos are required to carry the cost. The infos are read from the innermost VecEnv,
+    since SB3's VecEnv wrappers (``VecNormalize``, ``VecMonitor``...) keep no copy of them.
 
-    :param env: The VecEnv, after ``reset()``.
+    :param env: The VecEnv (possibly wrapped), after ``reset()``.
     :return: Array of shape ``(n_envs,)``.
     """
-    return np.array([float(info.get(COST_KEY, 0.0)) for info in env.reset_infos], dtype=np.float32)
+    return np.array([float(info.get(COST_KEY, 0.0)) for info in env.unwrapped.reset_infos], dtype=np.float32)
