@@ -38,7 +38,15 @@ class Canvas:
         self._rows = np.linspace(y_range[1], y_range[0], height)[:, None]
 
     def rectangle(self, x0: float, y0: float, x1: float, y1: float, color: Color) -> None:
-        """Fill the axis-aligned rectangle ``[x0, x1] x [y0, y1]``."""
+        """
+        Fill the axis-aligned rectangle ``[x0, x1] x [y0, y1]``.
+
+        :param x0: One corner's ``x``.
+        :param y0: One corner's ``y``.
+        :param x1: The opposite corner's ``x``.
+        :param y1: The opposite corner's ``y``.
+        :param color: Fill colour.
+        """
         inside = (
             (self._cols >= min(x0, x1))
             & (self._cols <= max(x0, x1))
@@ -48,11 +56,27 @@ class Canvas:
         self.image[inside] = color
 
     def disc(self, x: float, y: float, radius: float, color: Color) -> None:
-        """Fill a disc of world radius ``radius`` centred at ``(x, y)``."""
+        """
+        Fill a disc.
+
+        :param x: Centre ``x``.
+        :param y: Centre ``y``.
+        :param radius: Radius in world units.
+        :param color: Fill colour.
+        """
         self.image[(self._cols - x) ** 2 + (self._rows - y) ** 2 <= radius**2] = color
 
     def segment(self, x0: float, y0: float, x1: float, y1: float, width: float, color: Color) -> None:
-        """Draw a segment of world thickness ``width``."""
+        """
+        Draw a thick segment from ``(x0, y0)`` to ``(x1, y1)``.
+
+        :param x0: Start ``x``.
+        :param y0: Start ``y``.
+        :param x1: End ``x``.
+        :param y1: End ``y``.
+        :param width: Thickness in world units.
+        :param color: Line colour.
+        """
         dx, dy = x1 - x0, y1 - y0
         length_sq = max(dx * dx + dy * dy, 1e-12)
         t = np.clip(((self._cols - x0) * dx + (self._rows - y0) * dy) / length_sq, 0.0, 1.0)
