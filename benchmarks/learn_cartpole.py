@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -31,7 +32,7 @@ from sb3_lyapunov.common.logging import CostLoggerCallback
 from sb3_lyapunov.evaluation import evaluate_safety
 
 ENV_ID = "CartPoleSafe-v0"
-COMMON = {"batch_size": 256, "tau": 0.005, "gamma": 0.99, "target_entropy": -1.0}
+COMMON: dict[str, Any] = {"batch_size": 256, "tau": 0.005, "gamma": 0.99, "target_entropy": -1.0}
 
 
 def make_model(algo: str, seed: int, learning_starts: int) -> BaseAlgorithm:
@@ -42,7 +43,7 @@ def make_model(algo: str, seed: int, learning_starts: int) -> BaseAlgorithm:
     :return: The model, on CartPoleSafe-v0.
     """
     env = gym.make(ENV_ID)
-    kwargs = {**COMMON, "learning_starts": learning_starts, "seed": seed, "verbose": 0}
+    kwargs: dict[str, Any] = {**COMMON, "learning_starts": learning_starts, "seed": seed, "verbose": 0}
     if algo == "lsac":
         return LSAC(
             "MlpPolicy",

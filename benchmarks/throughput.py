@@ -95,8 +95,9 @@ def main() -> None:
         for name in args.algos:
             rounds = ", ".join(f"{value:.1f}" for value in speeds[name])
             extra = ""
-            if isinstance(models[name], LSAC):
-                extra = f"  (edge buffer {models[name].replay_buffer.edge_size} transitions)"  # type: ignore[union-attr]
+            model = models[name]
+            if isinstance(model, LSAC):
+                extra = f"  (edge buffer {model.replay_buffer.edge_size} transitions)"
             print(f"  {name:5s} {medians[name]:7.1f} steps/s  [rounds: {rounds}]{extra}")
         if "sac" in medians:
             ratios = ", ".join(f"{name}/sac = {medians[name] / medians['sac']:.3f}" for name in args.algos if name != "sac")
