@@ -13,6 +13,7 @@ from sb3_lyapunov.common.trust_region import (
     backtracking_line_search,
     fisher_vector_product_fn,
     line_search_acceptance,
+    solve_fisher_system,
     solve_trust_region_dual,
 )
 
@@ -60,6 +61,24 @@ def test_conjugate_gradient_on_a_known_spd_system():
     expected = th.tensor([2.0, 1.0, 13.0], dtype=th.float64) / 9.0  # by hand (Cramer's rule, det = 18)
     assert th.allclose(x, expected, atol=1e-6)
     assert th.allclose(a @ x, rhs, atol=1e-6)
+
+
+def test_fisher_system_solve_is_accurate_for_a_tiny_right_hand_side():
+    a = th.tensor([[4.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 2.0]], dtype=th.float64)
+    rhs = 1e-7 * th.tensor([1.0, 2.0, 3.0], dtype=th.float64)
+    x = solve_fisher_system(lambda v: a @ v, rhs, max_iter=10)
+    assert th.allclose(x, 1e-7 * th.tensor([2.0, 1.0, 13.0], dtype=th.float64) / 9.0, rtol=1e-6, atol=0)
+    assert th.equal(solve_fisher_system(lambda v: a @ v, th.zeros(3, dtype=th.float64), 10), th.zeros(3, dtype=th.float64))
+
+
+def test_small_constraint_gradient_is_not_degenerate_with_zero_tolerance():
+    # b^T b = 1e-10: CPO's tolerance calls it zero, a zero tolerance solves the (well-defined) problem
+    b = [0.0, 1e-5]
+    assert _solve([1.0, 0.0], b, 1e-7, np.eye(2)).case == DualCase.ZERO_CONSTRAINT_GRADIENT
+    g, b_t = th.tensor([1.0, 0.0], dtype=th.float64), th.tensor(b, dtype=th.float64)  # H = I: H^-1 g = g
+    sol = solve_trust_region_dual(g, b_t, 1e-7, g, b_t, DELTA, zero_gradient_eps=0.0)
+    assert sol.case == DualCase.PARTLY_FEASIBLE_INFEASIBLE_START  # feasible for x2 <= -0.01
+    assert np.allclose(sol.step.numpy(), _geometric_optimum([1.0, 0.0], b, 1e-7, np.eye(2)), atol=1e-9)
 
 
 def test_fisher_vector_product_is_hessian_times_vector_plus_damping():

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import torch as th
-from sb3_contrib.common.utils import flat_grad
+from sb3_contrib.common.utils import conjugate_gradient_solver, flat_grad
 from torch import nn
 
 
@@ -90,6 +90,7 @@ def solve_trust_region_dual(
     hinv_b: th.Tensor,
     target_kl: float,
     eps: float = 1e-8,
+    zero_gradient_eps: float = 1e-8,
 ) -> DualSolution:
     """
     Solve ``max g^T x  s.t.  b^T x + h <= 0,  1/2 x^T H x <= target_kl`` analytically (CPO's case analysis).
@@ -100,8 +101,12 @@ def solve_trust_region_dual(
     :param hinv_g: ``H^-1 g`` (conjugate gradient solution).
     :param hinv_b: ``H^-1 b``.
     :param target_kl: Trust-region size ``delta``.
-    :param eps: Numerical tolerance: ``b^T b <= eps`` or ``s = b^T H^-1 b <= eps`` counts as a zero constraint
-        gradient, ``q <= eps`` as a zero objective gradient (zero step when the constraint allows it).
+    :param eps: Numerical tolerance: ``q <= eps`` counts as a zero objective gradient (zero step when the constraint
+        allows it), ``A <= eps * max(q, 1)`` as an objective gradient parallel to ``b``.
+    :param zero_gradient_eps: ``b^T b <= zero_gradient_eps`` or ``s = b^T H^-1 b <= zero_gradient_eps`` counts as a
+        zero constraint gradient (case 4). The default 1e-8 is the value of Achiam's reference code, meant for
+        constraints of order 1; ``0.0`` treats only an exactly zero gradient as degenerate (small but non-zero
+        gradients are then handled by the other cases, which stay well defined for any ``s > 0``).
     :return: The step, the case and the multipliers.
     """
     _check_dual_inputs(g, b, hinv_g, hinv_b, h, target_kl)
@@ -115,13 +120,13 @@ def solve_trust_region_dual(
         lam = math.sqrt(q / (2.0 * delta))
         return DualSolution(hinv_g / lam, case, lam, 0.0)
 
-    if float(b @ b) <= eps:
+    if float(b @ b) <= zero_gradient_eps:
         return trpo_step(DualCase.ZERO_CONSTRAINT_GRADIENT)
     r = float(g @ hinv_b)
     s = float(b @ hinv_b)
-    if s < -eps:
+    if s < -zero_gradient_eps:
         raise ValueError(f"b^T H^-1 b = {s} < 0: the Fisher-vector product (or its inverse) is not positive definite")
-    if s <= eps:
+    if s <= zero_gradient_eps:
         # The constraint can change by at most sqrt(2 delta s) inside the trust region: numerically constant.
         return trpo_step(DualCase.ZERO_CONSTRAINT_GRADIENT)
     slack = 2.0 * delta - h**2 / s  # "B" of Achiam's appendix: > 0 iff the constraint's boundary cuts the region
@@ -197,6 +202,25 @@ def fisher_vector_product_fn(
         return flat_grad((grad_kl * vector).sum(), params, retain_graph=True) + damping * vector
 
     return fvp
+
+
+def solve_fisher_system(fvp: Callable[[th.Tensor], th.Tensor], vector: th.Tensor, max_iter: int) -> th.Tensor:
+    """
+    ``H^-1 vector`` by sb3-contrib's conjugate gradient, solved for the unit vector and scaled back.
+
+    sb3-contrib starts CG from ``1e-4 * randn`` noise, which would swamp a right-hand side of small norm (the
+    gradient of a constraint measured in small costs); the system is linear, so solving for ``vector / |vector|``
+    loses nothing.
+
+    :param fvp: The Fisher-vector product (see :func:`fisher_vector_product_fn`).
+    :param vector: Right-hand side.
+    :param max_iter: Maximum CG iterations (``cg_max_steps``).
+    :return: The approximate solution (zeros for a zero right-hand side).
+    """
+    norm = float(th.linalg.vector_norm(vector))
+    if norm == 0.0:
+        return th.zeros_like(vector)
+    return conjugate_gradient_solver(fvp, vector / norm, max_iter=max_iter) * norm
 
 
 @dataclass(frozen=True)

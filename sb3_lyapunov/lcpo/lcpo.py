@@ -17,7 +17,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from sb3_contrib.common.utils import conjugate_gradient_solver, flat_grad
+from sb3_contrib.common.utils import flat_grad
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import kl_divergence
@@ -38,6 +38,7 @@ from sb3_lyapunov.common.trust_region import (
     backtracking_line_search,
     fisher_vector_product_fn,
     line_search_acceptance,
+    solve_fisher_system,
     solve_trust_region_dual,
 )
 from sb3_lyapunov.lcpo.policies import LCPOPolicy, SafeActorCriticPolicy
@@ -45,8 +46,10 @@ from sb3_lyapunov.lcpo.policies import LCPOPolicy, SafeActorCriticPolicy
 SelfSafeTrustRegion = TypeVar("SelfSafeTrustRegion", bound="SafeTrustRegionAlgorithm")
 SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
 
-#: Squared norm under which a constraint gradient counts as zero (CPO's reference value).
-ZERO_GRADIENT_EPS = 1e-8
+#: Squared norm under which a constraint gradient counts as zero: only an exactly zero one (empty edge set, a
+#: constant Lyapunov function). Constraints in small units (costs of 1e-3) have small but meaningful gradients, which
+#: the solver's other cases handle; CPO's reference value 1e-8 would call them zero.
+ZERO_GRADIENT_EPS = 0.0
 
 
 @dataclass
@@ -436,12 +439,9 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         g = flat_grad(objective, actor_params, retain_graph=True)
         b = th.zeros_like(g) if constraint.zero_gradient else flat_grad(constraint_value, actor_params, retain_graph=True)
         fvp = fisher_vector_product_fn(kl, actor_params, self.cg_damping)
-        hinv_g = conjugate_gradient_solver(fvp, g, max_iter=self.cg_max_steps)
-        if float(b @ b) > ZERO_GRADIENT_EPS:
-            hinv_b = conjugate_gradient_solver(fvp, b, max_iter=self.cg_max_steps)
-        else:
-            hinv_b = th.zeros_like(b)
-        solution = solve_trust_region_dual(g, b, h, hinv_g, hinv_b, self.target_kl, eps=ZERO_GRADIENT_EPS)
+        hinv_g = solve_fisher_system(fvp, g, self.cg_max_steps)
+        hinv_b = solve_fisher_system(fvp, b, self.cg_max_steps)  # no CG iteration at all when b = 0
+        solution = solve_trust_region_dual(g, b, h, hinv_g, hinv_b, self.target_kl, zero_gradient_eps=ZERO_GRADIENT_EPS)
 
         # 3. Backtracking line search on the sample KL, constraint and objective.
         objective_before = float(objective.item())
