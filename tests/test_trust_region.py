@@ -10,6 +10,7 @@ from sb3_contrib.common.utils import conjugate_gradient_solver
 from sb3_lyapunov.common.trust_region import (
     DualCase,
     LineSearchPoint,
+    assign_flat_parameters,
     backtracking_line_search,
     fisher_vector_product_fn,
     line_search_acceptance,
@@ -261,3 +262,16 @@ def test_line_search_rejects_bad_settings():
         backtracking_line_search(lambda c: LineSearchPoint(0, 0, 0), lambda p: True, 1.0, 3)
     with pytest.raises(ValueError, match="max_iter"):
         backtracking_line_search(lambda c: LineSearchPoint(0, 0, 0), lambda p: True, 0.5, 0)
+
+
+def test_assign_flat_parameters_copies_in_place():
+    params = [th.nn.Parameter(th.zeros(2, 2)), th.nn.Parameter(th.zeros(3))]
+    storages = [p.data_ptr() for p in params]
+    flat = th.arange(7.0)
+    assign_flat_parameters(params, flat)
+    assert th.equal(params[0], th.tensor([[0.0, 1.0], [2.0, 3.0]])) and th.equal(params[1], th.tensor([4.0, 5.0, 6.0]))
+    assert [p.data_ptr() for p in params] == storages  # same tensors, not views into flat
+    flat[0] = 100.0
+    assert params[0][0, 0] == 0.0
+    with pytest.raises(ValueError, match="7 entries"):
+        assign_flat_parameters(params[:1], flat)

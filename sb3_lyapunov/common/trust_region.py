@@ -204,6 +204,21 @@ def fisher_vector_product_fn(
     return fvp
 
 
+def assign_flat_parameters(params: Sequence[nn.Parameter], flat: th.Tensor) -> None:
+    """
+    Copy a flat vector into parameters, in place (``torch.nn.utils.vector_to_parameters`` would make each
+    parameter a view into ``flat``'s storage).
+
+    :param params: The parameters, in the order of ``flat``.
+    :param flat: Their new values, concatenated.
+    """
+    if flat.numel() != sum(p.numel() for p in params):
+        raise ValueError(f"flat vector has {flat.numel()} entries, the parameters {sum(p.numel() for p in params)}")
+    with th.no_grad():
+        for param, chunk in zip(params, th.split(flat, [p.numel() for p in params]), strict=True):
+            param.copy_(chunk.view_as(param))
+
+
 def solve_fisher_system(fvp: Callable[[th.Tensor], th.Tensor], vector: th.Tensor, max_iter: int) -> th.Tensor:
     """
     ``H^-1 vector`` by sb3-contrib's conjugate gradient, solved for the unit vector and scaled back.

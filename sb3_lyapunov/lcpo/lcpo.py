@@ -27,7 +27,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
-from torch.nn.utils import parameters_to_vector, vector_to_parameters
+from torch.nn.utils import parameters_to_vector
 
 from sb3_lyapunov.common.cost import get_cost, reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import check_eta, in_edge_set
@@ -35,6 +35,7 @@ from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
 from sb3_lyapunov.common.trust_region import (
     LineSearchPoint,
+    assign_flat_parameters,
     backtracking_line_search,
     fisher_vector_product_fn,
     line_search_acceptance,
@@ -450,7 +451,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
 
         def evaluate(coefficient: float) -> LineSearchPoint:
             with th.no_grad():
-                vector_to_parameters(theta_k + coefficient * solution.step, actor_params)
+                assign_flat_parameters(actor_params, theta_k + coefficient * solution.step)
                 new_distribution = self.policy.get_distribution(samples.observations)
                 new_ratio = th.exp(new_distribution.log_prob(actions) - old_log_prob)
                 return LineSearchPoint(
@@ -462,8 +463,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         accept = line_search_acceptance(solution.case, objective_before, h, self.target_kl)
         result = backtracking_line_search(evaluate, accept, self.line_search_shrinking_factor, self.line_search_max_iter)
         if not result.success:
-            with th.no_grad():
-                vector_to_parameters(theta_k, actor_params)
+            assign_flat_parameters(actor_params, theta_k)
 
         self._n_updates += 1
         explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
