@@ -389,15 +389,21 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """
         raise NotImplementedError
 
-    def _fit_critics(self, actor_params: list[th.nn.Parameter]) -> tuple[list[float], list[float]]:
+    def _fit_critics(
+        self, samples: CostRolloutBufferSamples, actor_params: list[th.nn.Parameter]
+    ) -> tuple[list[float], list[float]]:
+        # Minibatches are drawn by indexing the whole batch's tensors (no per-minibatch conversion of every field).
+        returns, targets = samples.returns, self._safety_critic_targets(samples)
+        n_samples = returns.shape[0]
         value_losses: list[float] = []
         safety_losses: list[float] = []
         for _ in range(self.n_critic_updates):
-            for samples in self.rollout_buffer.get(self.batch_size):
-                value_loss = F.mse_loss(self.policy.predict_values(samples.observations).flatten(), samples.returns)
-                safety_loss = F.mse_loss(
-                    self.policy.predict_safety_critic(samples.observations), self._safety_critic_targets(samples)
-                )
+            permutation = th.randperm(n_samples, device=returns.device)
+            for start in range(0, n_samples, self.batch_size):
+                idx = permutation[start : start + self.batch_size]
+                observations = samples.observations[idx]
+                value_loss = F.mse_loss(self.policy.predict_values(observations).flatten(), returns[idx])
+                safety_loss = F.mse_loss(self.policy.predict_safety_critic(observations), targets[idx])
                 self.policy.optimizer.zero_grad()
                 self.policy.safety_critic_optimizer.zero_grad()
                 (value_loss + safety_loss).backward()
@@ -418,11 +424,11 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         )
         actor_params = self.policy.actor_parameters()
 
+        samples: CostRolloutBufferSamples = next(self.rollout_buffer.get(batch_size=None))  # the whole batch
         # 1. Critics first: the constraint uses the freshly fitted safety critic (Lyapunov function).
-        value_losses, safety_losses = self._fit_critics(actor_params)
+        value_losses, safety_losses = self._fit_critics(samples, actor_params)
 
         # 2. Objective, constraint and their gradients on the whole batch.
-        samples: CostRolloutBufferSamples = next(self.rollout_buffer.get(batch_size=None))
         actions = samples.actions
         with th.no_grad():
             old_distribution = copy.copy(self.policy.get_distribution(samples.observations))
