@@ -9,8 +9,9 @@ Collects ``--transitions`` CartPoleSafe-v0 transitions with random actions (most
 transitions a positive cost), then fits a fresh 256 x 256 Lyapunov critic of each output type to the
 ``"cost"`` candidate target ``L_target = c`` by least squares (Adam, lr 3e-4, batch 256, as LSAC does).
 Printed per output type, mean over seeds: the final loss on all transitions and on the edge transitions
-(``c > 0``), and the fraction of edge transitions on which the critic is dead (zero output *and* zero
-gradient with respect to its parameters, so that no update can correct it).
+(``c > 0``), and the fraction of edge transitions on which the critic is dead: the derivative of its
+output with respect to the last layer's pre-activation is below 1e-3 (exactly 0 for a ReLU below 0,
+vanishing for a softplus far below 0), so that no update can correct the value there.
 """
 
 from __future__ import annotations
@@ -76,12 +77,14 @@ def fit(output: str, data: tuple[th.Tensor, th.Tensor, th.Tensor], steps: int, s
     with th.no_grad():
         errors = 0.5 * (critic(observations, actions) - costs) ** 2
         pre = critic.head(critic.net(th.cat([observations, actions], dim=1)))
+    # How much a change of the last layer's pre-activation can still move the output: |dL/dpre|.
     if output == "relu":
-        dead = (pre[edge] <= 0).float().mean().item()
+        sensitivity = (pre > 0).float().sum(dim=1)
     elif output == "square":
-        dead = (pre[edge].abs().sum(dim=1) == 0).float().mean().item()  # zero gradient only at L = 0 exactly
+        sensitivity = 2.0 * pre.norm(dim=1)
     else:
-        dead = 0.0  # softplus has a positive gradient everywhere
+        sensitivity = th.sigmoid(pre).sum(dim=1)
+    dead = (sensitivity[edge] < 1e-3).float().mean().item()
     return errors.mean().item(), errors[edge].mean().item(), dead
 
 
