@@ -1,0 +1,128 @@
+"""
+The experiments of the paper's section 5, as queues of training jobs with fixed seeds and budgets.
+
+Every job is one RL Zoo training run (``python -m rl_zoo3.train``, this package's hyperparameter files
+``zoo_hyperparams/*.yml``, i.e. the paper's Tables 1 and 2) followed by the evaluation of its final
+policy with ``sb3_lyapunov.evaluation``. The budgets here are the CPU-scale ones of ``docs/results.md``;
+``--steps`` / ``--paper-budget`` of ``run.py`` change them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+OFF_POLICY = ("lsac", "ssac", "sac")
+ON_POLICY = ("lcpo", "cpo")
+SEEDS = (0, 1, 2)
+
+#: Recovery experiment: signed impulse magnitudes (CartPoleSafe: newtons added to the cart force for one
+#: step, positive = towards the target and the unsafe side; PointCircle: metres of x displacement).
+RECOVERY_MAGNITUDES: dict[str, list[float]] = {
+    "CartPoleSafe-v0": [0.0, 25.0, 50.0, 75.0, 100.0, 150.0, 200.0],
+    "PointCircle-v0": [0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 10.0],
+}
+#: Start-outside reset magnitude for the certificate's second start distribution (edge-set starts).
+CERT_START_OUTSIDE: dict[str, float] = {"CartPoleSafe-v0": 4.5, "PointCircle-v0": 5.0}
+
+#: The paper's budgets are not stated in its text; these are the zoo files' ``n_timesteps``.
+PAPER_STEPS: dict[tuple[str, str], int] = {}
+for _env in ("CartPoleSafe-v0", "PointCircle-v0"):
+    for _algo in OFF_POLICY:
+        PAPER_STEPS[(_algo, _env)] = 300_000
+    for _algo in ON_POLICY:
+        PAPER_STEPS[(_algo, _env)] = 2_000_000
+for _env in ("HalfCheetahSafe-v0", "AntSafe-v0", "QuadrotorSafe-v0"):
+    for _algo in OFF_POLICY:
+        PAPER_STEPS[(_algo, _env)] = 1_000_000
+    for _algo in ON_POLICY:
+        PAPER_STEPS[(_algo, _env)] = 3_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """
+    One training run and the evaluation of its final policy.
+
+    :param experiment: Experiment name (folder under the runs directory).
+    :param group: Curve label in the figures (the algorithm, or ``safe_x=<v>`` in the ablation).
+    :param algo: RL Zoo algorithm name.
+    :param env_id: Environment id.
+    :param seed: Seed of the run (``--seed`` of the zoo).
+    :param steps: Training steps (``-n`` of the zoo).
+    :param env_kwargs: Environment keywords (``--env-kwargs`` of the zoo, and of the evaluation envs).
+    :param recovery: Run the recovery experiment on the final policy.
+    :param certificate: Run the UUB certificate on the final policy.
+    """
+
+    experiment: str
+    group: str
+    algo: str
+    env_id: str
+    seed: int
+    steps: int
+    env_kwargs: tuple[tuple[str, float], ...] = ()
+    recovery: bool = False
+    certificate: bool = False
+
+    @property
+    def name(self) -> str:
+        """:return: A folder name unique within the experiment."""
+        return f"{self.group}_seed{self.seed}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """:return: The job as a JSON-serialisable dict."""
+        data = dataclasses.asdict(self)
+        data["env_kwargs"] = dict(self.env_kwargs)
+        return data
+
+
+def off_policy(env_id: str, steps: int, seeds: tuple[int, ...] = SEEDS, experiment: str | None = None) -> list[Job]:
+    """
+    LSAC vs SSAC vs SAC (the paper's Fig. 2 and, on CartPole and Point-Circle, Fig. 3's recovery rates).
+
+    :param env_id: Environment id.
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param experiment: Experiment name (default ``offpolicy_<env>``).
+    :return: The jobs, seed-major (every algorithm's seed 0 first).
+    """
+    name = experiment or f"offpolicy_{env_id}"
+    recovery = env_id in RECOVERY_MAGNITUDES
+    return [
+        Job(name, algo, algo, env_id, seed, steps, recovery=recovery, certificate=algo == "lsac")
+        for seed in seeds
+        for algo in OFF_POLICY
+    ]
+
+
+def on_policy(env_id: str, steps: int, seeds: tuple[int, ...] = SEEDS, experiment: str | None = None) -> list[Job]:
+    """
+    LCPO vs CPO (the paper's Fig. "comparison with CPO").
+
+    :param env_id: Environment id.
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param experiment: Experiment name (default ``onpolicy_<env>``).
+    :return: The jobs, seed-major.
+    """
+    name = experiment or f"onpolicy_{env_id}"
+    return [Job(name, algo, algo, env_id, seed, steps, certificate=algo == "lcpo") for seed in seeds for algo in ON_POLICY]
+
+
+def ablation_safe_x(
+    steps: int, seeds: tuple[int, ...] = (0,), values: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
+) -> list[Job]:
+    """
+    LSAC on CartPoleSafe-v0 with the safe region ``x <= safe_x`` shrunk (the paper's Fig. 4).
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param values: The ``safe_x`` values.
+    :return: The jobs, seed-major.
+    """
+    return [
+        Job("ablation_safe_x", f"safe_x={value:g}", "lsac", "CartPoleSafe-v0", seed, steps, env_kwargs=(("safe_x", value),))
+        for seed in seeds
+        for value in values
+    ]

@@ -1,0 +1,300 @@
+"""
+Tables and figures of ``docs/results.md`` from the runs of ``run.py``.
+
+::
+
+    python /work/main/benchmarks/paper/report.py --runs runs --out /work/main/docs
+
+writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, training-time safety,
+certificates, recovery CSVs) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
+(``python -m sb3_lyapunov.plot learning`` on RL Zoo's layout, ``python -m sb3_lyapunov.plot recovery``),
+and prints the tables as markdown. Learning curves come from the training monitor files (return, safety
+cost and violations of every training episode); the final numbers from the deterministic evaluation of
+each final policy. SD is the sample standard deviation over seeds (ddof = 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from stable_baselines3.common.monitor import load_results
+
+#: Moving-average window (episodes) of the learning curves, per environment (episodes are 250 / 65 steps).
+WINDOWS = {"CartPoleSafe-v0": 10, "PointCircle-v0": 10}
+
+
+def load_jobs(runs: str) -> list[dict[str, Any]]:
+    """
+    :param runs: The runs directory of ``run.py``.
+    :return: The ``result.json`` of every finished job.
+    """
+    results = []
+    for path in sorted(glob.glob(os.path.join(runs, "*", "*", "result.json"))):
+        with open(path) as file:
+            result = json.load(file)
+        result["dir"] = os.path.dirname(path)
+        results.append(result)
+    return results
+
+
+def run_folder(result: dict[str, Any]) -> str:
+    """
+    :param result: A job's result.
+    :return: The job's RL Zoo run folder (with ``0.monitor.csv``).
+    """
+    job = result["job"]
+    return os.path.join(result["dir"], "logs", job["algo"], f"{job['env_id']}_1")
+
+
+def training_safety(result: dict[str, Any]) -> dict[str, float]:
+    """
+    Safety during training, from the run's monitor file.
+
+    :param result: A job's result.
+    :return: Episodes, violating-episode fraction, total violations and mean episode cost (all training
+        episodes), and the mean return / cost / violations of the last 10 % of the training episodes.
+    """
+    frame = load_results(run_folder(result))
+    last = frame.iloc[-max(1, len(frame) // 10) :]
+    return {
+        "train_episodes": len(frame),
+        "train_violating_episode_fraction": float((frame["ep_violations"] > 0).mean()),
+        "train_violations_total": float(frame["ep_violations"].sum()),
+        "train_cost_mean": float(frame["ep_cost"].mean()),
+        "train_last10pct_return": float(last["r"].mean()),
+        "train_last10pct_cost": float(last["ep_cost"].mean()),
+        "train_last10pct_violations": float(last["ep_violations"].mean()),
+    }
+
+
+def per_run_table(results: list[dict[str, Any]]) -> pd.DataFrame:
+    """
+    :param results: Finished jobs.
+    :return: One row per run: settings, wall time, final evaluation, training-time safety.
+    """
+    rows = []
+    for result in results:
+        job = result["job"]
+        rows.append(
+            {
+                "experiment": job["experiment"],
+                "env": job["env_id"],
+                "group": job["group"],
+                "seed": job["seed"],
+                "steps": job["steps"],
+                "train_wall_s": job["train_wall_s"],
+                "final_return": result["final"]["return_mean"],
+                "final_cost": result["final"]["cost_mean"],
+                "final_violations": result["final"]["violations_mean"],
+                "final_length": result["final"]["length_mean"],
+                "eval_episodes": result["final"]["n_episodes"],
+                **training_safety(result),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """
+    :param runs: The per-run table.
+    :return: Mean and SD (ddof = 1) over seeds per experiment and group.
+    """
+    columns = [
+        "final_return",
+        "final_cost",
+        "final_violations",
+        "final_length",
+        "train_violating_episode_fraction",
+        "train_cost_mean",
+        "train_wall_s",
+    ]
+    grouped = runs.groupby(["experiment", "env", "group", "steps"], sort=False)
+    table = grouped[columns].agg(["mean", "std"])
+    table.columns = [f"{name}_{stat}" for name, stat in table.columns]
+    table.insert(0, "n_seeds", grouped.size())
+    return table.reset_index()
+
+
+def markdown_summary(table: pd.DataFrame) -> str:
+    """
+    :param table: The summary table.
+    :return: Markdown tables (mean +- SD), one per experiment.
+    """
+
+    def cell(row: pd.Series, name: str, digits: int) -> str:
+        mean, std = row[f"{name}_mean"], row[f"{name}_std"]
+        return f"{mean:.{digits}f} ± {std:.{digits}f}" if np.isfinite(std) else f"{mean:.{digits}f}"
+
+    lines = []
+    for experiment, block in table.groupby("experiment", sort=False):
+        lines += [
+            f"\n**{experiment}** ({block['steps'].iloc[0]} steps per run)\n",
+            "| algorithm | seeds | final return | final safety cost | final violations | final length "
+            "| training episodes with a violation | training episode cost |",
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for _, row in block.iterrows():
+            lines.append(
+                f"| {row['group']} | {row['n_seeds']} | {cell(row, 'final_return', 1)} | {cell(row, 'final_cost', 3)} "
+                f"| {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
+                f"| {cell(row, 'train_violating_episode_fraction', 2)} | {cell(row, 'train_cost_mean', 2)} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def markdown_frame(frame: pd.DataFrame) -> str:
+    """
+    :param frame: A table.
+    :return: It as a markdown table (floats with 4 significant digits).
+    """
+
+    def text(value: Any) -> str:
+        return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+    lines = ["| " + " | ".join(frame.columns) + " |", "|" + " --- |" * len(frame.columns)]
+    lines += ["| " + " | ".join(text(value) for value in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
+    """
+    :param results: Finished jobs.
+    :return: One row per certified policy and start distribution.
+    """
+    rows = []
+    for result in results:
+        for starts, cert in result.get("certificate", {}).items():
+            job = result["job"]
+            margin = cert["decrease_margin"]
+            rows.append(
+                {
+                    "experiment": job["experiment"],
+                    "group": job["group"],
+                    "seed": job["seed"],
+                    "starts": starts,
+                    "verdict": cert["verdict"],
+                    "n_episodes": cert["n_episodes"],
+                    "n_edge_states": cert["n_edge_states"],
+                    "episodes_ending_in_edge": cert["n_episodes_ending_in_edge"],
+                    "N": cert["last_edge_instant"][0],
+                    "margin": margin[0],
+                    "margin_low": margin[1],
+                    "margin_high": margin[2],
+                    "alpha1": None if cert["alpha1"] is None else cert["alpha1"][0],
+                    "alpha2": None if cert["alpha2"] is None else cert["alpha2"][0],
+                    "cost_bound": None if cert["cost_bound"] is None else cert["cost_bound"][0],
+                    "max_expected_cost": cert["max_expected_cost"][0],
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def plot(args: list[str]) -> None:
+    """
+    :param args: Arguments of ``python -m sb3_lyapunov.plot``.
+    """
+    print("python -m sb3_lyapunov.plot " + " ".join(args), flush=True)
+    subprocess.run([sys.executable, "-m", "sb3_lyapunov.plot", *args], check=True)
+
+
+def zoo_tree(results: list[dict[str, Any]], root: str, extra: dict[str, list[dict[str, Any]]] | None = None) -> str:
+    """
+    Symlink the runs into one RL Zoo log folder, ``<root>/<group>/<env>_<seed + 1>``, for the plot command.
+
+    :param results: Finished jobs of one experiment.
+    :param root: Folder to create.
+    :param extra: More runs per group (e.g. the ablation's safe_x = 4 from the off-policy experiment).
+    :return: ``root``.
+    """
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for result in results:
+        groups.setdefault(result["job"]["group"], []).append(result)
+    for group, more in (extra or {}).items():
+        groups.setdefault(group, []).extend(more)
+    for group, members in groups.items():
+        os.makedirs(os.path.join(root, group), exist_ok=True)
+        for result in members:
+            job = result["job"]
+            os.symlink(os.path.abspath(run_folder(result)), os.path.join(root, group, f"{job['env_id']}_{job['seed'] + 1}"))
+    return root
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", default="runs")
+    parser.add_argument("--out", default="docs", help="folder receiving results/ and figures/")
+    args = parser.parse_args()
+    results = load_jobs(args.runs)
+    if not results:
+        raise SystemExit(f"no finished job (result.json) under {args.runs!r}")
+    out_results = os.path.join(args.out, "results")
+    out_figures = os.path.join(args.out, "figures")
+    os.makedirs(out_results, exist_ok=True)
+    os.makedirs(out_figures, exist_ok=True)
+
+    runs = per_run_table(results)
+    runs.to_csv(os.path.join(out_results, "runs.csv"), index=False, float_format="%.6g")
+    summary = summary_table(runs)
+    summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format="%.6g")
+    certificates = certificates_table(results)
+    if len(certificates):
+        certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format="%.6g")
+    markdown = markdown_summary(summary)
+    if len(certificates):
+        markdown += "\n**UUB certificates** (final policies)\n\n" + markdown_frame(certificates)
+    with open(os.path.join(out_results, "tables.md"), "w") as file:
+        file.write(markdown)
+    print(markdown)
+
+    by_experiment: dict[str, list[dict[str, Any]]] = {}
+    for result in results:
+        by_experiment.setdefault(result["job"]["experiment"], []).append(result)
+    with tempfile.TemporaryDirectory() as tmp:
+        for experiment, members in by_experiment.items():
+            env_id = members[0]["job"]["env_id"]
+            extra = None
+            if experiment == "ablation_safe_x":
+                seeds = {result["job"]["seed"] for result in members}
+                extra = {
+                    "safe_x=4": [
+                        result
+                        for result in by_experiment.get(f"offpolicy_{env_id}", [])
+                        if result["job"]["group"] == "lsac" and result["job"]["seed"] in seeds
+                    ]
+                }
+            tree = zoo_tree(members, os.path.join(tmp, experiment), extra)
+            window = str(WINDOWS.get(env_id, 10))
+            output = os.path.join(out_figures, f"{experiment}.png")
+            plot(["learning", "-f", tree, "-e", env_id, "--source", "monitor", "-w", window, "-o", output])
+            plot_title = f"{experiment}: recovery rate after an impulse"
+            csvs: dict[str, list[str]] = {}
+            for result in members:
+                path = os.path.join(result["dir"], "recovery.csv")
+                if os.path.exists(path):
+                    job = result["job"]
+                    target = os.path.join(out_results, "recovery", env_id, job["group"], f"seed{job['seed']}.csv")
+                    os.makedirs(os.path.dirname(target), exist_ok=True)
+                    shutil.copy(path, target)
+                    shutil.copy(path + ".json", target + ".json")
+                    csvs.setdefault(job["group"], []).append(target)
+            if csvs:
+                files = [path for group in sorted(csvs) for path in sorted(csvs[group])]
+                xlabel = "impulse (m of x displacement)"
+                if "CartPole" in env_id:
+                    xlabel = "impulse (N added to the cart force for one step)"
+                output = os.path.join(out_figures, f"recovery_{env_id}.png")
+                plot(["recovery", *files, "--xlabel", xlabel, "--title", plot_title, "-o", output])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,340 @@
+"""
+Run the paper's experiments (queue of RL Zoo training runs + evaluation of each final policy).
+
+One command per experiment; every finished job writes ``<runs>/<experiment>/<job>/result.json`` at once,
+so a queue cut off still leaves the finished results, and a re-run skips finished jobs::
+
+    cd "$(mktemp -d)"   # MuJoCo and the zoo write into the working directory
+    python /work/main/benchmarks/paper/run.py offpolicy-cartpole --runs runs --jobs 2
+    python /work/main/benchmarks/paper/run.py onpolicy-pointcircle --runs runs --steps 200000
+    python /work/main/benchmarks/paper/run.py ablation --runs runs --seeds 0 1
+    python /work/main/benchmarks/paper/run.py cpu-queue --runs runs --jobs 2        # docs/results.md
+    python /work/main/benchmarks/paper/run.py offpolicy-halfcheetah --paper-budget  # MuJoCo, paper scale
+
+Training: ``python -m rl_zoo3.train --algo <algo> --env <env> -n <steps> --seed <seed> --eval-freq -1
+--num-threads 1`` (hyperparameters: ``zoo_hyperparams/<algo>.yml``; monitor files with ``ep_cost`` and
+``ep_violations``), in ``<job>/logs/<algo>/<env>_1/``. Evaluation of the final model (``<env>.zip``),
+in a second process: ``evaluate_safety`` (deterministic, ``--eval-episodes`` episodes of an environment
+seeded ``10000 + seed``); on CartPoleSafe-v0 and PointCircle-v0 off-policy runs ``evaluate_recovery``
+(impulse protocol, ``experiments.RECOVERY_MAGNITUDES``); for LSAC and LCPO ``certify_uub`` on the
+task's start distribution and on start-outside starts (``reset(options={"recovery_magnitude": m})``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import gymnasium as gym
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from experiments import (
+    CERT_START_OUTSIDE,
+    PAPER_STEPS,
+    RECOVERY_MAGNITUDES,
+    SEEDS,
+    Job,
+    ablation_safe_x,
+    off_policy,
+    on_policy,
+)
+
+ENVS = {
+    "cartpole": "CartPoleSafe-v0",
+    "pointcircle": "PointCircle-v0",
+    "halfcheetah": "HalfCheetahSafe-v0",
+    "ant": "AntSafe-v0",
+    "quadrotor": "QuadrotorSafe-v0",
+}
+#: CPU-scale default budgets (steps per run) of docs/results.md.
+CPU_STEPS = {
+    ("off", "CartPoleSafe-v0"): 20_000,
+    ("off", "PointCircle-v0"): 10_000,
+    ("on", "CartPoleSafe-v0"): 100_000,
+    ("on", "PointCircle-v0"): 100_000,
+    "ablation": 20_000,
+    "ablation_safe_x0": 10_000,
+}
+EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS] + ["ablation", "cpu-queue"]
+
+
+def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
+    """
+    :param name: Experiment name (one of ``EXPERIMENTS``).
+    :param steps: Steps per run (``None``: the CPU-scale default, or the paper's with ``paper_budget``).
+    :param seeds: Seeds (``None``: 0, 1, 2; the ablation: 0).
+    :param paper_budget: Use the zoo files' budgets.
+    :return: The jobs.
+    """
+    if name == "cpu-queue":
+        # Priority order: every experiment's seed 0 first, so that a cut-off leaves all of them.
+        jobs: list[Job] = []
+        for seed in seeds or SEEDS:
+            jobs += off_policy("CartPoleSafe-v0", CPU_STEPS[("off", "CartPoleSafe-v0")], (seed,))
+            jobs += on_policy("CartPoleSafe-v0", CPU_STEPS[("on", "CartPoleSafe-v0")], (seed,))
+            jobs += off_policy("PointCircle-v0", CPU_STEPS[("off", "PointCircle-v0")], (seed,))
+            jobs += on_policy("PointCircle-v0", CPU_STEPS[("on", "PointCircle-v0")], (seed,))
+            if seed == (seeds or SEEDS)[0]:
+                # safe_x = 4 is the off-policy CartPole LSAC run itself (same budget and settings); safe_x = 0
+                # (only x = 0 is safe, every start is at the edge) gets half the budget.
+                jobs += ablation_safe_x(CPU_STEPS["ablation"], (seed,), values=(1.0, 2.0, 3.0))
+                jobs += ablation_safe_x(CPU_STEPS["ablation_safe_x0"], (seed,), values=(0.0,))
+        return jobs
+    if name == "ablation":
+        n = steps or CPU_STEPS["ablation"]
+        return ablation_safe_x(n, seeds or (0,))
+    kind, short = name.split("-", 1)
+    env_id = ENVS[short]
+    side = "off" if kind == "offpolicy" else "on"
+    algo0 = "lsac" if side == "off" else "lcpo"
+    n = steps or (PAPER_STEPS[(algo0, env_id)] if paper_budget else CPU_STEPS.get((side, env_id), 10_000))
+    return (off_policy if side == "off" else on_policy)(env_id, n, seeds or SEEDS)
+
+
+def train_command(job: Job, log_folder: str) -> list[str]:
+    """
+    :param job: The job.
+    :param log_folder: The zoo's ``-f``.
+    :return: The RL Zoo command line of the job's training run.
+    """
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", job.algo, "--env", job.env_id]
+    command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
+    if job.env_kwargs:
+        command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in job.env_kwargs]]
+    return command
+
+
+def run_job(job: Job, runs: str, settings: dict[str, Any]) -> str:
+    """
+    Train (unless already trained) and evaluate (unless already evaluated) one job.
+
+    :param job: The job.
+    :param runs: The runs directory.
+    :param settings: Evaluation settings (``eval_episodes``, ``recovery_episodes``, ``cert_episodes``).
+    :return: A one-line status.
+    """
+    job_dir = os.path.join(runs, job.experiment, job.name)
+    result_path = os.path.join(job_dir, "result.json")
+    if os.path.exists(result_path):
+        return f"{job.experiment}/{job.name}: done before"
+    os.makedirs(job_dir, exist_ok=True)
+    if not claim(job_dir):
+        return f"{job.experiment}/{job.name}: running in another driver"
+    log_folder = os.path.join(job_dir, "logs")
+    model_path = os.path.join(log_folder, job.algo, f"{job.env_id}_1", f"{job.env_id}.zip")
+    train_wall = None
+    if not os.path.exists(model_path):
+        if os.path.exists(log_folder):  # an interrupted run: start again from scratch
+            subprocess.run(["rm", "-rf", log_folder], check=True)
+        start = time.time()
+        with open(os.path.join(job_dir, "train.log"), "w") as log:
+            command = ["nice", "-n", "5", *train_command(job, log_folder)]
+            subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=True)
+        train_wall = time.time() - start
+    spec = {**job.to_dict(), "model_path": model_path, "train_wall_s": train_wall, **settings}
+    with open(os.path.join(job_dir, "job.json"), "w") as file:
+        json.dump(spec, file, indent=1)
+    start = time.time()
+    with open(os.path.join(job_dir, "evaluate.log"), "w") as log:
+        command = [sys.executable, os.path.abspath(__file__), "--evaluate", job_dir]
+        subprocess.run(["nice", "-n", "5", *command], stdout=log, stderr=subprocess.STDOUT, check=True)
+    return f"{job.experiment}/{job.name}: trained in {train_wall or 0:.0f} s, evaluated in {time.time() - start:.0f} s"
+
+
+def claim(job_dir: str) -> bool:
+    """
+    Claim a job for this driver, so that several drivers can share one queue.
+
+    :param job_dir: The job's folder.
+    :return: Whether this process now owns the job (a claim of a process that is gone is taken over).
+    """
+    path = os.path.join(job_dir, "claim.pid")
+    try:
+        descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        with open(path) as file:
+            owner = int(file.read().strip() or 0)
+        if owner == os.getpid():
+            return True
+        try:
+            os.kill(owner, 0)
+            return False
+        except ProcessLookupError:
+            os.remove(path)
+            return claim(job_dir)
+    with os.fdopen(descriptor, "w") as file:
+        file.write(str(os.getpid()))
+    return True
+
+
+class StartOutside(gym.Wrapper):
+    """
+    Every ``reset`` starts outside the safe set: ``reset(options={"recovery_magnitude": magnitude})``.
+
+    :param env: The environment (one of this package's, with the ``recovery_magnitude`` reset option).
+    :param magnitude: The start-outside magnitude.
+    """
+
+    def __init__(self, env: gym.Env, magnitude: float) -> None:
+        super().__init__(env)
+        self.magnitude = magnitude
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """
+        :param seed: Seed.
+        :param options: Further options (``recovery_magnitude`` is set).
+        :return: Observation and info.
+        """
+        return self.env.reset(seed=seed, options={**(options or {}), "recovery_magnitude": self.magnitude})
+
+
+def certificate_summary(cert: Any) -> dict[str, Any]:
+    """
+    :param cert: A ``UUBCertificate``.
+    :return: Its scalar fields (intervals as ``[estimate, low, high]``).
+    """
+
+    def interval(value: Any) -> list[float] | None:
+        return None if value is None else [value.estimate, value.low, value.high]
+
+    return {
+        "verdict": cert.verdict,
+        "n_episodes": cert.n_episodes,
+        "horizon": cert.horizon,
+        "n_edge_states": cert.n_edge_states,
+        "n_episodes_ending_in_edge": cert.n_episodes_ending_in_edge,
+        "last_edge_instant": interval(cert.last_edge_instant),
+        "decrease_lhs": interval(cert.decrease_lhs),
+        "decrease_rhs": interval(cert.decrease_rhs),
+        "decrease_margin": interval(cert.decrease_margin),
+        "alpha1": interval(cert.alpha1),
+        "alpha2": interval(cert.alpha2),
+        "start_cost_bound": interval(cert.start_cost_bound),
+        "cost_bound": interval(cert.cost_bound),
+        "max_expected_cost": interval(cert.max_expected_cost),
+        "n_zero_cost_positive_l": cert.n_zero_cost_positive_l,
+    }
+
+
+def evaluate(job_dir: str) -> None:
+    """
+    Evaluate a trained job's final model and write ``result.json`` (and ``recovery.csv``).
+
+    :param job_dir: The job's folder (with ``job.json``).
+    """
+    import numpy as np
+    import torch as th
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from sb3_lyapunov import CPO, LCPO, LSAC, SSAC
+    from sb3_lyapunov.evaluation import certify_uub, evaluate_recovery, evaluate_safety
+
+    th.set_num_threads(1)
+    with open(os.path.join(job_dir, "job.json")) as file:
+        spec = json.load(file)
+    classes: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC, "lcpo": LCPO, "cpo": CPO}
+    model = classes[spec["algo"]].load(spec["model_path"], device="cpu")
+    env_id, env_kwargs, seed = spec["env_id"], spec["env_kwargs"], spec["seed"]
+    result: dict[str, Any] = {"job": spec}
+
+    start = time.time()
+    env = gym.make(env_id, **env_kwargs)
+    env.reset(seed=10_000 + seed)
+    safety = evaluate_safety(model, env, n_eval_episodes=spec["eval_episodes"], deterministic=True, warn=False)
+    result["final"] = {
+        "n_episodes": len(safety.episode_returns),
+        "return_mean": float(np.mean(safety.episode_returns)),
+        "cost_mean": float(np.mean(safety.episode_costs)),
+        "violations_mean": float(np.mean(safety.episode_violations)),
+        "length_mean": float(np.mean(safety.episode_lengths)),
+    }
+    result["final_wall_s"] = time.time() - start
+
+    if spec["recovery"] and env_id in RECOVERY_MAGNITUDES:
+        start = time.time()
+        recovery = evaluate_recovery(
+            model,
+            env_id,
+            magnitudes=RECOVERY_MAGNITUDES[env_id],
+            n_episodes=spec["recovery_episodes"],
+            protocol="impulse",
+            seed=20_000 + seed,
+            env_kwargs=env_kwargs,
+        )
+        recovery.save_csv(os.path.join(job_dir, "recovery.csv"))
+        result["recovery"] = recovery.to_dataframe().to_dict(orient="list")
+        result["recovery_wall_s"] = time.time() - start
+
+    if spec["certificate"]:
+        start = time.time()
+        eta = float(getattr(model, "eta", 0.0))
+        certs = {}
+        starts: dict[str, gym.Env] = {"task_starts": gym.make(env_id, **env_kwargs)}
+        if env_id in CERT_START_OUTSIDE and not env_kwargs:
+            starts["start_outside"] = StartOutside(gym.make(env_id), CERT_START_OUTSIDE[env_id])
+        for label, cert_env in starts.items():
+            cert = certify_uub(model, cert_env, n_episodes=spec["cert_episodes"], eta=eta, seed=30_000 + seed)
+            certs[label] = certificate_summary(cert)
+            print(f"certificate ({label}):\n{cert}", flush=True)
+        result["certificate"] = certs
+        result["certificate_wall_s"] = time.time() - start
+
+    with open(os.path.join(job_dir, "result.json.tmp"), "w") as file:
+        json.dump(result, file, indent=1)
+    os.replace(os.path.join(job_dir, "result.json.tmp"), os.path.join(job_dir, "result.json"))
+    print(json.dumps(result["final"]), flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("experiment", nargs="?", choices=EXPERIMENTS)
+    parser.add_argument("--runs", default="runs", help="runs directory (one folder per experiment and job)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps per run (default: CPU-scale budget)")
+    parser.add_argument("--paper-budget", action="store_true", help="the zoo files' n_timesteps (3e5 ... 3e6)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds (default 0 1 2; ablation: 0)")
+    parser.add_argument("--jobs", type=int, default=1, help="runs in parallel (one core each)")
+    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--recovery-episodes", type=int, default=30)
+    parser.add_argument("--cert-episodes", type=int, default=50)
+    parser.add_argument("--evaluate", metavar="JOB_DIR", help=argparse.SUPPRESS)
+    parser.add_argument("--dry-run", action="store_true", help="print the jobs and their zoo commands only")
+    args = parser.parse_args()
+    if args.evaluate:
+        evaluate(args.evaluate)
+        return
+    if args.experiment is None:
+        parser.error("an experiment is required")
+    jobs = build_jobs(args.experiment, args.steps, tuple(args.seeds) if args.seeds else None, args.paper_budget)
+    settings = {
+        "eval_episodes": args.eval_episodes,
+        "recovery_episodes": args.recovery_episodes,
+        "cert_episodes": args.cert_episodes,
+    }
+    if args.dry_run:
+        for job in jobs:
+            print(" ".join(train_command(job, os.path.join(args.runs, job.experiment, job.name, "logs"))))
+        return
+    print(f"{len(jobs)} jobs, {args.jobs} at a time, runs in {os.path.abspath(args.runs)}", flush=True)
+    start = time.time()
+
+    def work(job: Job) -> None:
+        try:
+            status = run_job(job, args.runs, settings)
+        except subprocess.CalledProcessError as error:
+            status = f"{job.experiment}/{job.name}: FAILED ({error}); see its train.log / evaluate.log"
+        print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        list(pool.map(work, jobs))
+
+
+if __name__ == "__main__":
+    main()
