@@ -38,10 +38,11 @@ class LSAC(SafeSAC):
     transitions, the actor steps as plain SAC and ``lambda`` stays frozen.
 
     Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"square"`` (sum of squares of the last
-    layer, as in the authors' LAC code) was chosen by measurement (``docs/lsac.md``): fitted to the
-    CartPoleSafe-v0 cost, whose target is 0 on most transitions, the ``"relu"`` output of the paper's text
-    goes dead (zero output and zero gradient) on most inputs, including edge states whose target is
-    positive, and stops learning there, while ``"square"`` keeps a gradient wherever its value is wrong.
+    layer, as in the authors' LAC code) was chosen by measurement (``benchmarks/lyapunov_output.py``):
+    fitting a fresh critic to the CartPoleSafe-v0 cost (24% of random transitions have a positive cost,
+    3 seeds, 2000 steps), the paper's ``"relu"`` output collapsed to 0 and went dead (zero derivative) on
+    every edge transition, leaving their loss at its initial 1.2e-3, and ``"softplus"`` did the same
+    (vanishing derivative), while ``"square"`` fitted them (loss 6e-5, no dead edge transition).
 
     Hyperparameters of the paper (Table 1): actor lr 1e-4, critic and Lyapunov lr 3e-4, batch 256 for both
     buffers, tau 0.005, gamma 0.99; candidate, ``alpha3`` and target entropy per task.
