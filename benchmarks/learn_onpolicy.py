@@ -5,6 +5,12 @@ Run it from a temporary directory (it writes only the CSV you ask for)::
     nice python benchmarks/learn_onpolicy.py --envs CartPoleSafe-v0 PointCircle-v0 --timesteps 50000 --seeds 0 \
         --csv /tmp/learn_onpolicy.csv
 
+``--lyapunov-outputs`` instead compares the output transforms of LCPO's Lyapunov network (the measurement behind
+the softplus default): it fits ``L`` to the cost candidate on one rollout of the initial policy and reports, on the
+positive-cost states, the fraction where ``L`` is exactly 0 (a dead ReLU) and the squared error::
+
+    nice python benchmarks/learn_onpolicy.py --lyapunov-outputs --envs CartPoleSafe-v0 PointCircle-v0 --seeds 0 1 2
+
 Each row of the table is one iteration (one rollout of ``n_steps`` and the update that follows it): the mean
 return, cost and violations of the episodes that ended during that rollout, and the dual case of the update.
 """
@@ -104,6 +110,33 @@ def run(algo: str, env_id: str, seed: int, timesteps: int, n_steps: int, cost_li
     return stats.rows
 
 
+def lyapunov_output_check(env_id: str, output: str, seed: int, n_steps: int = 2048) -> tuple[float, float]:
+    """
+    Fit LCPO's Lyapunov network (cost candidate, default epochs and learning rate) on one rollout of the initial policy.
+
+    :param env_id: Environment id.
+    :param output: Output transform of the Lyapunov network.
+    :param seed: Random seed.
+    :param n_steps: Rollout length.
+    :return: ``(dead fraction, squared error)`` on the rollout's positive-cost states (NaN if there is none).
+    """
+    model = LCPO(
+        "MlpPolicy", gym.make(env_id), n_steps=n_steps, seed=seed, device="cpu", policy_kwargs={"safety_output": output}
+    )
+    _, callback = model._setup_learn(n_steps)
+    callback.init_callback(model)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_steps)  # type: ignore[arg-type]
+    samples = next(model.rollout_buffer.get(batch_size=None))
+    model._fit_critics(samples, model.policy.actor_parameters())
+    with th.no_grad():
+        values = model.policy.predict_safety_critic(samples.observations)
+    positive = samples.costs > 0
+    if not bool(positive.any()):
+        return float("nan"), float("nan")
+    dead = float((values[positive] == 0).float().mean())
+    return dead, float(((values - samples.costs)[positive] ** 2).mean())
+
+
 def _final(rows: Sequence[dict[str, Any]], last: int) -> tuple[float, float, float]:
     tail = [r for r in rows if r["episodes"] > 0][-last:]
     return tuple(float(np.mean([r[k] for r in tail])) for k in ("return", "cost", "violations"))  # type: ignore[return-value]
@@ -119,8 +152,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--cost-limit", type=float, default=10.0, help="CPO's bound d on the episode cost")
     parser.add_argument("--last", type=int, default=3, help="iterations averaged in the final figures")
     parser.add_argument("--csv", type=str, default=None, help="write every iteration's row to this CSV file")
+    parser.add_argument("--lyapunov-outputs", action="store_true", help="compare the Lyapunov network's output transforms")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+
+    if args.lyapunov_outputs:
+        print(f"{'env':<18} {'output':<9} {'dead on c>0':>11} {'MSE on c>0':>11}  (mean over seeds {args.seeds})")
+        for env_id in args.envs:
+            for output in ("relu", "softplus", "square"):
+                dead, mse = np.nanmean([lyapunov_output_check(env_id, output, seed) for seed in args.seeds], axis=0)
+                print(f"{env_id:<18} {output:<9} {dead:>11.2%} {mse:>11.4f}")
+        return
 
     all_rows: list[dict[str, Any]] = []
     finals = []

@@ -276,7 +276,7 @@ class LCPOPolicy(SafeActorCriticPolicy):
     exactly 0 (dead, zero gradient) on 100 % of the positive-cost states of CartPoleSafe-v0 and 33 % of
     PointCircle-v0, which makes the decrease condition impossible to act on (``g_L = 0``); the softplus was dead on
     none and fitted the positive costs best (MSE 0.0023 vs 0.0031 ReLU on CartPoleSafe, 0.62 vs 1.76 on
-    PointCircle); the sum of squares (LAC) started far off (MSE 10 and 75). ``safety_output="relu"`` gives the
+    PointCircle); the sum of squares (LAC) started far off (MSE 10.5 and 83). ``safety_output="relu"`` gives the
     paper's choice.
 
     See :class:`SafeActorCriticPolicy` for the parameters; ``safety_*`` configure ``L``.
