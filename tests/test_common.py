@@ -30,9 +30,19 @@ def test_get_violation_falls_back_to_positive_cost():
 
 
 def test_episode_edge_mask():
-    assert not episode_edge_mask(np.zeros(5, dtype=bool)).any()
-    np.testing.assert_array_equal(episode_edge_mask([0, 1, 0, 1, 0, 0]), [1, 1, 1, 1, 0, 0])
-    np.testing.assert_array_equal(episode_edge_mask([0, 0, 0, 1]), [1, 1, 1, 1])
+    def mask(first_in_edge, next_in_edge):
+        next_in_edge = np.asarray(next_in_edge, dtype=bool)
+        in_edge = np.concatenate([[first_in_edge], next_in_edge[:-1]])  # e_t = e'_{t-1}
+        return episode_edge_mask(in_edge, next_in_edge).astype(int).tolist()
+
+    assert mask(False, [0, 0, 0, 0, 0]) == [0, 0, 0, 0, 0]  # never in Delta
+    # s_2 and s_4 in Delta: N = 4, the tuple leaving Delta (s_4 -> s_5) included
+    assert mask(False, [0, 1, 0, 1, 0, 0]) == [1, 1, 1, 1, 1, 0]
+    assert mask(False, [0, 0, 0, 1]) == [1, 1, 1, 1]  # last state s_4 in Delta: N = T, every tuple
+    assert mask(True, [0, 0, 0]) == [1, 0, 0]  # starts in Delta and leaves at once: N = 0
+    assert mask(True, [1, 1, 1]) == [1, 1, 1]  # in Delta until its end
+    with pytest.raises(ValueError, match="same length"):
+        episode_edge_mask([True], [True, False])
     np.testing.assert_array_equal(in_edge_set([0.0, 0.2, 0.5], eta=0.2), [False, False, True])
     with pytest.raises(ValueError, match="eta"):
         check_eta(-0.1)

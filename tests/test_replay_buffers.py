@@ -48,11 +48,12 @@ def test_episode_without_edge_state_adds_nothing():
         buffer.sample(4, edge_batch_size=2)
 
 
-def test_edge_part_ends_at_last_step_into_edge_set_and_flags_shift_by_one():
+def test_edge_part_ends_at_last_edge_state_and_flags_shift_by_one():
     buffer = make_buffer(eta=0.5)
-    # Costs above eta at steps 1 and 3 (0.5 itself is not above eta): N = 3, so steps 0..3 join D_Delta.
+    # Costs above eta at steps 1 and 3 (0.5 itself is not above eta): s_2 and s_4 are in Delta, N = 4, and the
+    # tuples t <= 4 join D_Delta, the last one being the step that leaves Delta (s_4 -> s_5).
     add_episode(buffer, 0, [0.0, 2.0, 0.5, 3.0, 0.0, 0.1])
-    assert edge_tags(buffer) == [[0.0, 1.0, 2.0, 3.0]]
+    assert edge_tags(buffer) == [[0.0, 1.0, 2.0, 3.0, 4.0]]
     np.testing.assert_array_equal(buffer.next_in_edge[:6, 0], [0, 1, 0, 1, 0, 0])
     # s_t in Delta is s_{t-1}'s successor in Delta; the first state's flag comes from reset (none given: 0).
     np.testing.assert_array_equal(buffer.in_edge[:6, 0], [0, 0, 1, 0, 1, 0])
@@ -77,14 +78,21 @@ def test_edge_set_is_built_only_when_the_episode_ends():
     add_step(buffer, 1, [0.0], [False])
     assert buffer.edge_size == 0
     add_step(buffer, 2, [0.0], [True])
-    assert edge_tags(buffer) == [[0.0]]
+    assert edge_tags(buffer) == [[0.0, 1.0]]  # s_1 in Delta: N = 1
+
+
+def test_episode_starting_in_edge_set_and_leaving_it_at_once():
+    buffer = make_buffer()
+    buffer.start_episodes(np.array([2.0]))
+    add_episode(buffer, 0, [0.0, 0.0, 0.0])
+    assert edge_tags(buffer) == [[0.0]]  # N = 0: the recovery step from the reset state
 
 
 def test_two_envs_ending_at_different_times():
     buffer = make_buffer(n_envs=2)
     buffer.start_episodes(np.array([0.0, 3.0]))
-    # env 0: episode A = steps 0..2 (edge at step 1), then episode B = steps 3..5 (no edge state);
-    # env 1: one episode of 5 steps with its last step into Delta at step 3, then the start of another.
+    # env 0: episode A = steps 0..2 (s_2 in Delta), then episode B = steps 3..5 (no edge state);
+    # env 1: one episode of 5 steps starting in Delta, its last edge state s_4, then the start of another.
     steps = [
         ([0.0, 0.0], [False, False]),
         ([1.0, 0.0], [False, False]),
@@ -95,7 +103,7 @@ def test_two_envs_ending_at_different_times():
     ]
     for t, (costs, dones) in enumerate(steps):
         add_step(buffer, [t, 100 + t], costs, dones)
-    assert edge_tags(buffer) == [[0.0, 1.0], [100.0, 101.0, 102.0, 103.0]]
+    assert edge_tags(buffer) == [[0.0, 1.0, 2.0], [100.0, 101.0, 102.0, 103.0, 104.0]]
     # env 1's reset cost (3.0 > eta) makes its first state an edge state; its second episode is open.
     np.testing.assert_array_equal(buffer.in_edge[:6, 1], [1, 0, 0, 0, 1, 0])
     np.testing.assert_array_equal(buffer.in_edge[:6, 0], [0, 0, 1, 0, 0, 0])
@@ -104,8 +112,8 @@ def test_two_envs_ending_at_different_times():
     add_step(buffer, [6, 106], [0.0, 0.0], [False, True])
     assert buffer.in_edge[6, 0] == 1.0
     assert buffer.in_edge[6, 1] == 1.0  # the previous step of env 1 went into Delta (cost 5)
-    # env 1's second episode (steps 5, 6) has its last edge step at 5: only that transition joins.
-    assert edge_tags(buffer) == [[0.0, 1.0], [100.0, 101.0, 102.0, 103.0, 105.0]]
+    # env 1's second episode (steps 5, 6) has its last edge state at step 6 (reached by step 5): both join.
+    assert edge_tags(buffer) == [[0.0, 1.0, 2.0], [100.0, 101.0, 102.0, 103.0, 104.0, 105.0, 106.0]]
 
 
 def test_wrap_around_overwritten_slots_leave_the_edge_set():
@@ -123,12 +131,14 @@ def test_wrap_around_overwritten_slots_leave_the_edge_set():
 def test_wrap_around_episode_longer_than_the_buffer():
     buffer = make_buffer(size=4)
     # 6 steps into a 4-slot buffer: steps 0 and 1 are overwritten before the episode ends.
-    add_episode(buffer, 0, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # its only edge step (1) is gone: nothing joins
-    assert buffer.edge_size == 0
-    add_episode(buffer, 10, [1.0, 0.0, 0.0, 2.0, 0.0, 0.0])  # N = 3; surviving steps 2..5, of which 2..3 join
-    assert edge_tags(buffer) == [[12.0, 13.0]]
+    # s_2 is its only edge state (N = 2); of the tuples 0..2 only tuple 2 survived (steps 2..5 did)
+    add_episode(buffer, 0, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    assert edge_tags(buffer) == [[2.0]]
+    # N = 4 (s_1 and s_4 in Delta); surviving steps 2..5, of which 2..4 join; tag 2 was overwritten
+    add_episode(buffer, 10, [1.0, 0.0, 0.0, 2.0, 0.0, 0.0])
+    assert edge_tags(buffer) == [[12.0, 13.0, 14.0]]
     positions, _ = buffer.edge_indices()
-    np.testing.assert_array_equal(np.sort(positions), [0, 1])  # the episode started at position 2 (6 % 4)
+    np.testing.assert_array_equal(np.sort(positions), [0, 1, 2])  # the episode started at position 2 (6 % 4)
 
 
 def test_sample_draws_replay_then_edge_rows_in_one_batch():
@@ -138,14 +148,14 @@ def test_sample_draws_replay_then_edge_rows_in_one_batch():
         for t in range(5):
             costs = [float(t == 2 and episode % 2 == 0), 0.0]
             add_step(buffer, [100 * episode + t, 1000 + 100 * episode + t], costs, [t == 4, t == 4])
-    # env 0: episodes 0 and 2 have their edge at step 2 (steps 0..2 join); env 1 never reaches Delta.
-    assert edge_tags(buffer) == [[0.0, 1.0, 2.0, 200.0, 201.0, 202.0], []]
+    # env 0: episodes 0 and 2 reach Delta at step 2 (s_3 in Delta: steps 0..3 join); env 1 never does.
+    assert edge_tags(buffer) == [[0.0, 1.0, 2.0, 3.0, 200.0, 201.0, 202.0, 203.0], []]
     samples = buffer.sample(16, edge_batch_size=8)
     assert samples.observations.shape == (24, 1)
     for field in (samples.costs, samples.in_edge, samples.next_in_edge, samples.rewards, samples.dones):
         assert field.shape == (24, 1)
     edge_rows = samples.observations[16:, 0].numpy()
-    assert set(edge_rows.tolist()) <= {0.0, 1.0, 2.0, 200.0, 201.0, 202.0}
+    assert set(edge_rows.tolist()) <= {0.0, 1.0, 2.0, 3.0, 200.0, 201.0, 202.0, 203.0}
     np.testing.assert_array_equal(samples.next_observations[16:, 0].numpy(), edge_rows + 0.5)
     # The flags and costs travel with their transition: step 2 is the one with cost 1 into Delta.
     is_step2 = np.isin(edge_rows, [2.0, 202.0])
@@ -235,7 +245,8 @@ def test_edge_set_built_by_learning_matches_the_episodes():
         start = 0
         for end in ends:
             flags = costs[start : end + 1] > 0
-            mask = episode_edge_mask(flags)
+            first_in_edge = reset_flags[start][env_idx]
+            mask = episode_edge_mask(np.concatenate([[first_in_edge], flags[:-1]]), flags)
             expected_members += list(np.arange(start, end + 1)[mask])
             start = end + 1
         assert len(ends) >= 4 and len(expected_members) > 0  # the run did exercise several episode ends

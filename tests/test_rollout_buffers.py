@@ -15,7 +15,7 @@ OBS = spaces.Box(-10.0, 10.0, (1,), dtype=np.float32)
 ACT = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
-def _fill(buffer, costs, cost_values, starts, bootstraps=None, next_in_edge=None):
+def _fill(buffer, costs, cost_values, starts, bootstraps=None, next_in_edge=None, in_edge=None):
     n_steps, n_envs = np.shape(costs)
     for t in range(n_steps):
         buffer.add(
@@ -27,7 +27,7 @@ def _fill(buffer, costs, cost_values, starts, bootstraps=None, next_in_edge=None
             th.zeros(n_envs),
             next_obs=np.full((n_envs, 1), t + 1, dtype=np.float32),
             cost=np.asarray(costs[t]),
-            in_edge=np.zeros(n_envs),
+            in_edge=np.zeros(n_envs) if in_edge is None else np.asarray(in_edge[t]),
             next_in_edge=np.zeros(n_envs) if next_in_edge is None else np.asarray(next_in_edge[t]),
             cost_value=th.as_tensor(np.asarray(cost_values[t], dtype=np.float32)),
             cost_bootstrap=None if bootstraps is None else np.asarray(bootstraps[t]),
@@ -67,21 +67,23 @@ def test_gae_with_lambda_one_is_the_discounted_cost_to_go():
 def test_edge_mask_of_a_two_env_rollout_by_hand():
     #               env 0: one episode (steps 0-3), then a new one (4-5)  env 1: a carried-over episode (0-1), then 2-5
     next_in_edge = np.array([[0, 0], [1, 0], [0, 0], [0, 1], [1, 0], [0, 0]])
+    # e_t = e'_{t-1} inside an episode; at an episode start, reset's flag (env 1's second episode starts in Delta)
+    in_edge = np.array([[0, 0], [0, 0], [1, 1], [0, 0], [0, 1], [1, 0]])
     starts = np.array([[1, 0], [0, 0], [0, 1], [0, 0], [1, 0], [0, 0]])
     expected = np.array(
         [
-            [1, 0],  # env 0: steps 0..1 (last edge step 1); env 1: its first segment never reaches the edge
+            [1, 0],  # env 0: steps 0..2 (s_2 in Delta, tuple 2 leaves it); env 1: its first segment never reaches it
             [1, 0],
-            [0, 1],  # env 1: steps 2..3 of its second episode (last edge step 3)
+            [1, 1],  # env 1: steps 2..4 of its second episode (starts in Delta, s_4 its last edge state)
             [0, 1],
-            [1, 0],  # env 0, second episode: step 4 is its last edge step
-            [0, 0],
+            [1, 1],  # env 0, second episode: steps 4..5 (s_5 in Delta, reached by step 4)
+            [1, 0],
         ],
         dtype=bool,
     )
-    assert np.array_equal(rollout_edge_mask(next_in_edge, starts), expected)
+    assert np.array_equal(rollout_edge_mask(in_edge, next_in_edge, starts), expected)
     buffer = CostRolloutBuffer(6, OBS, ACT, device="cpu", n_envs=2)
-    _fill(buffer, np.zeros((6, 2)), np.zeros((6, 2)), starts, next_in_edge=next_in_edge)
+    _fill(buffer, np.zeros((6, 2)), np.zeros((6, 2)), starts, next_in_edge=next_in_edge, in_edge=in_edge)
     buffer.compute_cost_returns_and_advantage(np.zeros(2), np.zeros(2, dtype=bool))
     assert np.array_equal(buffer.edge_mask.astype(bool), expected)
     samples = next(buffer.get(batch_size=None))
@@ -92,7 +94,7 @@ def test_edge_mask_of_a_two_env_rollout_by_hand():
 
 def test_edge_mask_rejects_bad_shapes():
     with pytest.raises(ValueError, match="shape"):
-        rollout_edge_mask(np.zeros(3), np.zeros(3))
+        rollout_edge_mask(np.zeros(3), np.zeros(3), np.zeros(3))
 
 
 def test_buffer_rejects_bad_input():
@@ -153,8 +155,8 @@ def test_collect_rollouts_stores_costs_edge_flags_and_terminal_observations():
     assert np.allclose(buffer.next_in_edge[:, 0], [0, 1, 0, 0, 1, 0, 0])
     # e: first step of each episode from reset's cost 0.5 > eta, then the previous step's e'
     assert np.allclose(buffer.in_edge[:, 0], [1, 0, 1, 1, 0, 1, 1])
-    # D_Delta: each episode up to its last edge step (step 1); the running third episode has none yet
-    assert np.allclose(buffer.edge_mask[:, 0], [1, 1, 0, 1, 1, 0, 0])
+    # D_Delta: each episode up to its last edge state s_2 (tuple 2 leaves Delta); the third episode started in Delta
+    assert np.allclose(buffer.edge_mask[:, 0], [1, 1, 1, 1, 1, 1, 1])
     # truncation bootstrap of the cost: safety_gamma * L(terminal observation), at the truncated steps only
     with th.no_grad():
         l_terminal = model.policy.predict_safety_critic(th.tensor([[3.0]])).item()

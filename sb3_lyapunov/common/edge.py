@@ -3,8 +3,14 @@
 A transition ``(s_t, a_t, r_t, c_t, s_{t+1})`` carries two flags: ``next_in_edge = c_t > eta``
 (``s_{t+1}`` is in Delta; the cost is a property of the state reached) and ``in_edge``
 (``s_t`` is in Delta: the previous step's ``next_in_edge``, or, for an episode's first step,
-``reset``'s cost above eta). When an episode ends, with ``N`` its last step whose ``next_in_edge``
-is set, its transitions ``0..N`` form that episode's part of D_Delta (Algorithm 1 and 2).
+``reset``'s cost above eta).
+
+When an episode ends, Algorithms 1 and 2 of the paper "record the largest instant ``N`` at which
+``s_N`` is in Delta and store all tuples ``(s_t, a_t, r_t, c_t, s_{t+1})``, ``t <= N``" in D_Delta.
+Tuple ``N`` is the step that leaves Delta for the last time (``in_edge`` set, ``next_in_edge``
+clear): it carries the ``-L(s_N)`` term of the decrease condition, so it belongs to D_Delta. So does
+the first tuple of an episode that starts in Delta and leaves it at once. An episode whose last state
+``s_T`` is still in Delta has ``N = T``: all its tuples are in D_Delta.
 """
 
 from __future__ import annotations
@@ -23,17 +29,22 @@ def in_edge_set(costs: np.ndarray | float, eta: float) -> np.ndarray:
     return np.asarray(costs) > eta
 
 
-def episode_edge_mask(next_in_edge: np.ndarray) -> np.ndarray:
+def episode_edge_mask(in_edge: np.ndarray, next_in_edge: np.ndarray) -> np.ndarray:
     """
     Which transitions of one finished episode belong to the edge buffer D_Delta.
 
-    :param next_in_edge: Shape ``(T,)``, the flag ``c_t > eta`` of each step of the episode, in order.
-    :return: Boolean mask of shape ``(T,)``: ``True`` for steps ``0..N``, with ``N`` the last step whose
-        flag is set; all ``False`` when the episode never reached the edge set.
+    :param in_edge: Shape ``(T,)``, ``e_t`` (``s_t`` in Delta) of each step of the episode, in order.
+    :param next_in_edge: Shape ``(T,)``, ``e'_t`` (``s_{t+1}`` in Delta, i.e. ``c_t > eta``) of each step.
+    :return: Boolean mask of shape ``(T,)``: ``True`` for the tuples ``t <= N``, with ``N`` the largest instant
+        whose state ``s_N`` is in Delta (``N = T`` when the last state is; then every tuple); all ``False`` when
+        no state of the episode is in Delta.
     """
-    flags = np.asarray(next_in_edge, dtype=bool)
-    mask = np.zeros(flags.shape, dtype=bool)
-    hits = np.flatnonzero(flags)
+    source = np.asarray(in_edge, dtype=bool)
+    reached = np.asarray(next_in_edge, dtype=bool)
+    if source.shape != reached.shape or source.ndim != 1:
+        raise ValueError(f"in_edge and next_in_edge must be 1-D of the same length, got {source.shape} and {reached.shape}")
+    mask = np.zeros(source.shape, dtype=bool)
+    hits = np.flatnonzero(source | reached)
     if hits.size > 0:
         mask[: hits[-1] + 1] = True
     return mask

@@ -7,8 +7,8 @@ per transition ``(s_t, a_t, r_t, c_t, s_{t+1})``, the cost ``c_t = info["cost"]`
 ``in_edge`` (``s_t`` in Delta) and ``next_in_edge`` (``s_{t+1}`` in Delta, ``c_t > eta``).
 
 The edge buffer D_Delta is kept as a set of slots of the replay buffer (no copy of the data). When
-an episode of one environment of the VecEnv ends, its transitions ``0..N`` (``N`` its last step with
-``next_in_edge`` set, as :func:`sb3_lyapunov.common.edge.episode_edge_mask` defines them) join the set; a slot
+an episode of one environment of the VecEnv ends, its transitions ``t <= N`` (``N`` the largest instant whose
+state is in Delta, as :func:`sb3_lyapunov.common.edge.episode_edge_mask` defines them) join the set; a slot
 leaves the set when the circular buffer overwrites it, and steps of an episode that were already
 overwritten when it ends never join.
 """
@@ -159,7 +159,9 @@ class CostReplayBuffer(ReplayBuffer):
             length = int(self._episode_length[env_idx])
             surviving = np.arange(max(0, length - self.buffer_size), length)
             positions = (self._episode_start[env_idx] + surviving) % self.buffer_size
-            in_edge_buffer = episode_edge_mask(self.next_in_edge[positions, env_idx] > 0.5)
+            in_edge_buffer = episode_edge_mask(
+                self.in_edge[positions, env_idx] > 0.5, self.next_in_edge[positions, env_idx] > 0.5
+            )
             self._add_edge_members(positions[in_edge_buffer] * self.n_envs + env_idx)
             self._episode_start[env_idx] = self.pos
             self._episode_length[env_idx] = 0

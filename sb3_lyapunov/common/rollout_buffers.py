@@ -11,10 +11,10 @@ Besides SB3's fields it stores, per step and environment:
 - after :meth:`CostRolloutBuffer.compute_cost_returns_and_advantage`: ``cost_advantages`` and ``cost_returns`` (GAE
   with ``cost_gamma`` and ``cost_gae_lambda``) and ``edge_mask``, the membership of D_Delta.
 
-D_Delta of a rollout: per environment, each episode's transitions up to its last step with ``e' = 1``
-(:func:`sb3_lyapunov.common.edge.episode_edge_mask`). An episode cut by the rollout's boundaries (begun in the
+D_Delta of a rollout: per environment, each episode's transitions ``t <= N``, ``N`` the largest instant whose state
+is in Delta (:func:`sb3_lyapunov.common.edge.episode_edge_mask`). An episode cut by the rollout's boundaries (begun in the
 previous rollout, or still running at its end) is treated as if the part of it inside the rollout were the whole
-episode: its steps up to its last edge step *so far* are in D_Delta. This is what an on-policy learner can know when
+episode: its tuples up to its last edge state *so far* are in D_Delta. This is what an on-policy learner can know when
 it updates, and the later steps belong to a rollout of the next policy anyway.
 """
 
@@ -89,20 +89,22 @@ def generalized_advantage_estimate(
     return advantages, advantages + values
 
 
-def rollout_edge_mask(next_in_edge: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
+def rollout_edge_mask(in_edge: np.ndarray, next_in_edge: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
     """
     Membership of D_Delta for a rollout of several environments.
 
-    :param next_in_edge: ``e'_t``, shape ``(n_steps, n_envs)``.
+    :param in_edge: ``e_t``, shape ``(n_steps, n_envs)``.
+    :param next_in_edge: ``e'_t``, same shape.
     :param episode_starts: 1 where a new episode starts at step ``t``, same shape.
     :return: Boolean mask of the same shape (see the module docstring for episodes cut by the rollout).
     """
+    in_edge = np.asarray(in_edge, dtype=bool)
     next_in_edge = np.asarray(next_in_edge, dtype=bool)
     starts = np.asarray(episode_starts, dtype=bool)
-    if next_in_edge.shape != starts.shape or next_in_edge.ndim != 2:
+    if not (in_edge.shape == next_in_edge.shape == starts.shape) or next_in_edge.ndim != 2:
         raise ValueError(
-            f"next_in_edge and episode_starts must both have shape (n_steps, n_envs), got {next_in_edge.shape} "
-            f"and {starts.shape}"
+            f"in_edge, next_in_edge and episode_starts must all have shape (n_steps, n_envs), got {in_edge.shape}, "
+            f"{next_in_edge.shape} and {starts.shape}"
         )
     mask = np.zeros_like(next_in_edge)
     n_steps = next_in_edge.shape[0]
@@ -110,7 +112,7 @@ def rollout_edge_mask(next_in_edge: np.ndarray, episode_starts: np.ndarray) -> n
         # One segment per episode (or part of an episode) inside the rollout
         bounds = [0, *np.flatnonzero(starts[1:, env_idx]) + 1, n_steps]
         for begin, end in itertools.pairwise(bounds):
-            mask[begin:end, env_idx] = episode_edge_mask(next_in_edge[begin:end, env_idx])
+            mask[begin:end, env_idx] = episode_edge_mask(in_edge[begin:end, env_idx], next_in_edge[begin:end, env_idx])
     return mask
 
 
@@ -256,7 +258,7 @@ class CostRolloutBuffer(RolloutBuffer):
             self.cost_gamma,
             self.cost_gae_lambda,
         )
-        self.edge_mask = rollout_edge_mask(self.next_in_edge, self.episode_starts).astype(np.float32)
+        self.edge_mask = rollout_edge_mask(self.in_edge, self.next_in_edge, self.episode_starts).astype(np.float32)
 
     def get(self, batch_size: int | None = None) -> Generator[CostRolloutBufferSamples, None, None]:  # type: ignore[override]
         """

@@ -30,8 +30,8 @@ class LSAC(SafeSAC):
     A Lyapunov critic ``L_c(s, a) >= 0`` is fitted by least squares, on minibatches of the whole replay
     buffer, to the candidate's target: ``"value"``: ``c + gamma * (1 - done) * L'_c(s', a')`` with
     ``a' ~ pi(s')`` (the same sample as the Q target) and ``L'_c`` a Polyak (``tau``) copy;
-    ``"cost"``: ``c`` (no target network). On a minibatch of the edge buffer D_Delta (the transitions of
-    each episode up to its last state with cost ``> eta``) the decrease
+    ``"cost"``: ``c`` (no target network). On a minibatch of the edge buffer D_Delta (the tuples ``t <= N`` of
+    each episode, ``N`` its last instant in Delta = cost ``> eta``) the decrease
     ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` is added to SAC's actor loss with
     weight ``lambda``; its gradient reaches the actor only. ``lambda`` rises by gradient ascent while
     ``Delta L > 0`` and is clamped to ``[0, lambda_max]``. Until D_Delta holds ``edge_batch_size``
