@@ -51,6 +51,7 @@ class Job:
     :param seed: Seed of the run (``--seed`` of the zoo).
     :param steps: Training steps (``-n`` of the zoo).
     :param env_kwargs: Environment keywords (``--env-kwargs`` of the zoo, and of the evaluation envs).
+    :param hyperparams: Hyperparameter overrides (``-params`` of the zoo, values as Python source).
     :param recovery: Run the recovery experiment on the final policy.
     :param certificate: Run the UUB certificate on the final policy.
     """
@@ -62,6 +63,7 @@ class Job:
     seed: int
     steps: int
     env_kwargs: tuple[tuple[str, float], ...] = ()
+    hyperparams: tuple[tuple[str, str], ...] = ()
     recovery: bool = False
     certificate: bool = False
 
@@ -74,6 +76,7 @@ class Job:
         """:return: The job as a JSON-serialisable dict."""
         data = dataclasses.asdict(self)
         data["env_kwargs"] = dict(self.env_kwargs)
+        data["hyperparams"] = dict(self.hyperparams)
         return data
 
 
@@ -125,4 +128,32 @@ def ablation_safe_x(
         Job("ablation_safe_x", f"safe_x={value:g}", "lsac", "CartPoleSafe-v0", seed, steps, env_kwargs=(("safe_x", value),))
         for seed in seeds
         for value in values
+    ]
+
+
+def lambda_learning_rate(steps: int, seeds: tuple[int, ...] = (0,), rate: float = 3e-3) -> list[Job]:
+    """
+    Investigation: LSAC on CartPoleSafe-v0 with a 10x faster Lagrange multiplier (default 3e-4; the
+    paper's Table 1 gives no multiplier learning rate), to tell a slow multiplier from a budget problem.
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param rate: The multiplier's learning rate.
+    :return: The jobs.
+    """
+    group = f"lsac_lambda_lr={rate:g}"
+    hyperparams = (("lambda_learning_rate", repr(rate)),)
+    return [
+        Job(
+            "investigate_lambda_lr",
+            group,
+            "lsac",
+            "CartPoleSafe-v0",
+            seed,
+            steps,
+            hyperparams=hyperparams,
+            recovery=True,
+            certificate=True,
+        )
+        for seed in seeds
     ]

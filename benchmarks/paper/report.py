@@ -272,6 +272,16 @@ def main() -> None:
                         if result["job"]["group"] == "lsac" and result["job"]["seed"] in seeds
                     ]
                 }
+            if experiment.startswith("investigate_"):
+                # Beside the default LSAC runs of the same seeds.
+                seeds = {result["job"]["seed"] for result in members}
+                extra = {
+                    "lsac": [
+                        result
+                        for result in by_experiment.get(f"offpolicy_{env_id}", [])
+                        if result["job"]["group"] == "lsac" and result["job"]["seed"] in seeds
+                    ]
+                }
             tree = zoo_tree(members, os.path.join(tmp, experiment), extra)
             window = str(WINDOWS.get(env_id, 10))
             output = os.path.join(out_figures, f"{experiment}.png")

@@ -42,6 +42,7 @@ from experiments import (
     SEEDS,
     Job,
     ablation_safe_x,
+    lambda_learning_rate,
     off_policy,
     on_policy,
 )
@@ -62,7 +63,8 @@ CPU_STEPS = {
     "ablation": 20_000,
     "ablation_safe_x0": 10_000,
 }
-EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS] + ["ablation", "cpu-queue"]
+EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
+EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -87,6 +89,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
                 jobs += ablation_safe_x(CPU_STEPS["ablation"], (seed,), values=(1.0, 2.0, 3.0))
                 jobs += ablation_safe_x(CPU_STEPS["ablation_safe_x0"], (seed,), values=(0.0,))
         return jobs
+    if name == "investigate-lambda-lr":
+        return lambda_learning_rate(steps or CPU_STEPS["ablation"], seeds or (0,))
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
@@ -108,6 +112,8 @@ def train_command(job: Job, log_folder: str) -> list[str]:
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
     if job.env_kwargs:
         command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in job.env_kwargs]]
+    if job.hyperparams:
+        command += ["-params", *[f"{key}:{value}" for key, value in job.hyperparams]]
     return command
 
 
