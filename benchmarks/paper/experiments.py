@@ -19,8 +19,14 @@ SEEDS = (0, 1, 2)
 #: Recovery experiment: signed impulse magnitudes (CartPoleSafe: newtons added to the cart force for one
 #: step, positive = towards the target and the unsafe side; PointCircle: metres of x displacement).
 RECOVERY_MAGNITUDES: dict[str, list[float]] = {
-    "CartPoleSafe-v0": [0.0, 25.0, 50.0, 75.0, 100.0, 150.0, 200.0],
+    "CartPoleSafe-v0": [0.0, 50.0, 100.0, 115.0, 130.0, 150.0, 200.0],
     "PointCircle-v0": [0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 10.0],
+}
+#: Recovery experiment, the authors' code's protocol: episodes start outside the safe set,
+#: ``reset(options={"recovery_magnitude": m})`` (CartPoleSafe: x = m; PointCircle: x = +-m).
+START_OUTSIDE_MAGNITUDES: dict[str, list[float]] = {
+    "CartPoleSafe-v0": [3.5, 4.0, 4.5, 5.0],
+    "PointCircle-v0": [5.0, 10.0, 20.0, 30.0, 40.0],
 }
 #: Start-outside reset magnitude for the certificate's second start distribution (edge-set starts).
 CERT_START_OUTSIDE: dict[str, float] = {"CartPoleSafe-v0": 4.5, "PointCircle-v0": 5.0}

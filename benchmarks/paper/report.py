@@ -229,6 +229,40 @@ def zoo_tree(results: list[dict[str, Any]], root: str, extra: dict[str, list[dic
     return root
 
 
+def recovery_figure(members: list[dict[str, Any]], env_id: str, protocol: str, out_results: str, out_figures: str) -> None:
+    """
+    Copy the runs' recovery CSVs under ``<out_results>/recovery[_start_outside]/<env>/<algo>/`` and plot them.
+
+    :param members: Finished jobs of one experiment.
+    :param env_id: Their environment.
+    :param protocol: ``"impulse"`` (``recovery.csv``) or ``"start_outside"`` (``recovery_start_outside.csv``).
+    :param out_results: Folder of the tables.
+    :param out_figures: Folder of the figures.
+    """
+    suffix = "" if protocol == "impulse" else "_start_outside"
+    csvs: dict[str, list[str]] = {}
+    for result in members:
+        path = os.path.join(result["dir"], f"recovery{suffix}.csv")
+        if os.path.exists(path):
+            job = result["job"]
+            target = os.path.join(out_results, f"recovery{suffix}", env_id, job["group"], f"seed{job['seed']}.csv")
+            os.makedirs(os.path.dirname(target), exist_ok=True)
+            shutil.copy(path, target)
+            shutil.copy(path + ".json", target + ".json")
+            csvs.setdefault(job["group"], []).append(target)
+    if not csvs:
+        return
+    files = [path for group in sorted(csvs) for path in sorted(csvs[group])]
+    if protocol == "impulse":
+        title = f"{env_id}: recovery after an impulse (push after 1/4 episode)"
+        xlabel = "impulse: N added to the cart force for one step" if "CartPole" in env_id else "impulse: m of x displacement"
+    else:
+        title = f"{env_id}: recovery from a start outside the safe set"
+        xlabel = "start position x (m)" if "CartPole" in env_id else "start |x| (m)"
+    output = os.path.join(out_figures, f"recovery{suffix}_{env_id}.png")
+    plot(["recovery", *files, "--xlabel", xlabel, "--title", title, "-o", output])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", default="runs")
@@ -263,7 +297,7 @@ def main() -> None:
         for experiment, members in by_experiment.items():
             env_id = members[0]["job"]["env_id"]
             extra = None
-            if experiment == "ablation_safe_x":
+            if experiment == "ablation_safe_x" and not any(r["job"]["group"] == "safe_x=4" for r in members):
                 seeds = {result["job"]["seed"] for result in members}
                 extra = {
                     "safe_x=4": [
@@ -286,24 +320,9 @@ def main() -> None:
             window = str(WINDOWS.get(env_id, 10))
             output = os.path.join(out_figures, f"{experiment}.png")
             plot(["learning", "-f", tree, "-e", env_id, "--source", "monitor", "-w", window, "-o", output])
-            plot_title = f"{experiment}: recovery rate after an impulse"
-            csvs: dict[str, list[str]] = {}
-            for result in members:
-                path = os.path.join(result["dir"], "recovery.csv")
-                if os.path.exists(path):
-                    job = result["job"]
-                    target = os.path.join(out_results, "recovery", env_id, job["group"], f"seed{job['seed']}.csv")
-                    os.makedirs(os.path.dirname(target), exist_ok=True)
-                    shutil.copy(path, target)
-                    shutil.copy(path + ".json", target + ".json")
-                    csvs.setdefault(job["group"], []).append(target)
-            if csvs:
-                files = [path for group in sorted(csvs) for path in sorted(csvs[group])]
-                xlabel = "impulse (m of x displacement)"
-                if "CartPole" in env_id:
-                    xlabel = "impulse (N added to the cart force for one step)"
-                output = os.path.join(out_figures, f"recovery_{env_id}.png")
-                plot(["recovery", *files, "--xlabel", xlabel, "--title", plot_title, "-o", output])
+            if experiment.startswith("offpolicy_"):
+                for protocol in ("impulse", "start_outside"):
+                    recovery_figure(members, env_id, protocol, out_results, out_figures)
 
 
 if __name__ == "__main__":

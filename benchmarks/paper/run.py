@@ -40,6 +40,7 @@ from experiments import (
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
     SEEDS,
+    START_OUTSIDE_MAGNITUDES,
     Job,
     ablation_safe_x,
     lambda_learning_rate,
@@ -60,8 +61,7 @@ CPU_STEPS = {
     ("off", "PointCircle-v0"): 10_000,
     ("on", "CartPoleSafe-v0"): 100_000,
     ("on", "PointCircle-v0"): 100_000,
-    "ablation": 20_000,
-    "ablation_safe_x0": 10_000,
+    "ablation": 10_000,
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr"]
@@ -84,10 +84,7 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
             jobs += off_policy("PointCircle-v0", CPU_STEPS[("off", "PointCircle-v0")], (seed,))
             jobs += on_policy("PointCircle-v0", CPU_STEPS[("on", "PointCircle-v0")], (seed,))
             if seed == (seeds or SEEDS)[0]:
-                # safe_x = 4 is the off-policy CartPole LSAC run itself (same budget and settings); safe_x = 0
-                # (only x = 0 is safe, every start is at the edge) gets half the budget.
-                jobs += ablation_safe_x(CPU_STEPS["ablation"], (seed,), values=(1.0, 2.0, 3.0))
-                jobs += ablation_safe_x(CPU_STEPS["ablation_safe_x0"], (seed,), values=(0.0,))
+                jobs += ablation_safe_x(CPU_STEPS["ablation"], (seed,))
         return jobs
     if name == "investigate-lambda-lr":
         return lambda_learning_rate(steps or CPU_STEPS["ablation"], seeds or (0,))
@@ -249,7 +246,11 @@ def evaluate(job_dir: str) -> None:
     classes: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC, "lcpo": LCPO, "cpo": CPO}
     model = classes[spec["algo"]].load(spec["model_path"], device="cpu")
     env_id, env_kwargs, seed = spec["env_id"], spec["env_kwargs"], spec["seed"]
+    result_path = os.path.join(job_dir, "result.json")
     result: dict[str, Any] = {"job": spec}
+    if os.path.exists(result_path):  # complete an earlier evaluation: only the missing parts are run
+        with open(result_path) as file:
+            result = {**json.load(file), "job": spec}
 
     start = time.time()
     env = gym.make(env_id, **env_kwargs)
@@ -264,7 +265,7 @@ def evaluate(job_dir: str) -> None:
     }
     result["final_wall_s"] = time.time() - start
 
-    if spec["recovery"] and env_id in RECOVERY_MAGNITUDES:
+    if spec["recovery"] and env_id in RECOVERY_MAGNITUDES and "recovery" not in result:
         start = time.time()
         recovery = evaluate_recovery(
             model,
@@ -279,7 +280,22 @@ def evaluate(job_dir: str) -> None:
         result["recovery"] = recovery.to_dataframe().to_dict(orient="list")
         result["recovery_wall_s"] = time.time() - start
 
-    if spec["certificate"]:
+    if spec["recovery"] and env_id in START_OUTSIDE_MAGNITUDES and "recovery_start_outside" not in result:
+        start = time.time()
+        recovery = evaluate_recovery(
+            model,
+            env_id,
+            magnitudes=START_OUTSIDE_MAGNITUDES[env_id],
+            n_episodes=spec["recovery_episodes"],
+            protocol="start_outside",
+            seed=20_000 + seed,
+            env_kwargs=env_kwargs,
+        )
+        recovery.save_csv(os.path.join(job_dir, "recovery_start_outside.csv"))
+        result["recovery_start_outside"] = recovery.to_dataframe().to_dict(orient="list")
+        result["recovery_start_outside_wall_s"] = time.time() - start
+
+    if spec["certificate"] and "certificate" not in result:
         start = time.time()
         eta = float(getattr(model, "eta", 0.0))
         certs = {}
@@ -293,9 +309,9 @@ def evaluate(job_dir: str) -> None:
         result["certificate"] = certs
         result["certificate_wall_s"] = time.time() - start
 
-    with open(os.path.join(job_dir, "result.json.tmp"), "w") as file:
+    with open(result_path + ".tmp", "w") as file:
         json.dump(result, file, indent=1)
-    os.replace(os.path.join(job_dir, "result.json.tmp"), os.path.join(job_dir, "result.json"))
+    os.replace(result_path + ".tmp", result_path)
     print(json.dumps(result["final"]), flush=True)
 
 
