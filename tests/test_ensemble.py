@@ -1,18 +1,25 @@
 """Stacked critic ensembles against separate SB3 modules with the same weights."""
 
+import copy
+
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_lyapunov import LSAC, SSAC
+from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.common.ensemble import (
     EnsembleContinuousCritic,
     StackedMLP,
     export_members,
+    foreach_optimizer_kwargs,
     fused_adam_available,
     linear_layers,
     load_members,
@@ -283,3 +290,174 @@ def test_bad_inputs_are_clear_errors() -> None:
         polyak_update_foreach([th.zeros(2)], [th.zeros(3)], 0.5)
     with pytest.raises(ValueError, match="length"):
         polyak_update_foreach([th.zeros(2)], [], 0.5)
+
+
+# --- the fast update paths of LSAC and SSAC against the plain ones, on the same batches ---
+
+
+def pendulum() -> gym.Env:
+    """Pendulum with a cost on the angular speed: many states are in the edge set."""
+    env = gym.make("Pendulum-v1", max_episode_steps=50)
+    return CostInfoWrapper(env, cost_fn=lambda obs, action, info: max(abs(float(obs[2])) - 0.5, 0.0))
+
+
+def make_safe_sac(algo: type, fused_update: bool, critic_ensemble: bool = False) -> LSAC | SSAC:
+    return algo(
+        "MlpPolicy",
+        pendulum(),
+        learning_starts=400,
+        batch_size=32,
+        buffer_size=2000,
+        seed=0,
+        policy_kwargs={"net_arch": [16, 16], "critic_ensemble": critic_ensemble},
+        fused_update=fused_update,
+    )
+
+
+def recorded_grads(optimizers: dict[str, th.optim.Optimizer]) -> dict[str, list[list[th.Tensor]]]:
+    """Wrap each optimizer's ``step`` to record the gradients it is given."""
+    grads: dict[str, list[list[th.Tensor]]] = {name: [] for name in optimizers}
+    for name, optimizer in optimizers.items():
+
+        def step(*args, _name=name, _opt=optimizer, _orig=optimizer.step, **kwargs):
+            grads[_name].append([p.grad.detach().clone() for group in _opt.param_groups for p in group["params"]])
+            return _orig(*args, **kwargs)
+
+        optimizer.step = step  # type: ignore[method-assign]
+    return grads
+
+
+def model_optimizers(model: LSAC | SSAC, with_critic: bool = True) -> dict[str, th.optim.Optimizer]:
+    opts = {"actor": model.actor.optimizer, "lagrange": model.lagrange.optimizer}
+    if with_critic:
+        opts["critic"] = model.critic.optimizer
+    opts["extra"] = model.lyapunov.optimizer if isinstance(model, LSAC) else model.cost_critic.optimizer
+    return opts
+
+
+def twin_models(algo: type, critic_ensemble: bool = False) -> tuple[LSAC | SSAC, LSAC | SSAC]:
+    """A plain model and a fast one with the same weights, replay buffer (edge buffer full) and multipliers."""
+    plain = make_safe_sac(algo, fused_update=False)
+    plain.learn(400)  # random actions only: fills the buffer, no update yet
+    fast = make_safe_sac(algo, fused_update=True, critic_ensemble=critic_ensemble)
+    if critic_ensemble:
+        state = {k: v for k, v in plain.policy.state_dict().items() if not k.startswith("critic")}
+        missing, unexpected = fast.policy.load_state_dict(state, strict=False)
+        assert all(k.startswith("critic") for k in missing) and not unexpected
+        load_members(fast.critic.q_net, plain.critic.q_networks)
+        load_members(fast.critic_target.q_net, plain.critic_target.q_networks)
+    else:
+        fast.policy.load_state_dict(plain.policy.state_dict())
+    fast.replay_buffer = copy.deepcopy(plain.replay_buffer)
+    for model in (plain, fast):
+        model.set_logger(configure(None, []))
+    with th.no_grad():
+        assert plain.log_ent_coef is not None and fast.log_ent_coef is not None
+        fast.log_ent_coef.copy_(plain.log_ent_coef)
+        fast.lagrange.raw.copy_(plain.lagrange.raw)
+    return plain, fast
+
+
+def train_both(plain: LSAC | SSAC, fast: LSAC | SSAC, steps: int) -> list[tuple[dict[str, float], dict[str, float]]]:
+    """Train both on the same minibatches and action noise; the logged train/ values of each step."""
+    logs = []
+    for step in range(steps):
+        for model in (plain, fast):
+            np.random.seed(100 + step)  # noqa: NPY002  (SB3's replay buffer samples with the global generator)
+            th.manual_seed(100 + step)
+            model.train(gradient_steps=1, batch_size=32)
+        logs.append(tuple({k: v for k, v in m.logger.name_to_value.items() if k.startswith("train/")} for m in (plain, fast)))
+    return logs  # type: ignore[return-value]
+
+
+def assert_same_logs(logs: list[tuple[dict[str, float], dict[str, float]]], algo: type) -> None:
+    expected = {"train/critic_loss", "train/actor_loss", "train/lambda"}
+    expected |= {"train/lyapunov_loss", "train/lyapunov_delta"} if algo is LSAC else {"train/cost_critic_loss"}
+    for plain_log, fast_log in logs:
+        assert expected <= set(plain_log) and set(plain_log) == set(fast_log)
+        for key, value in plain_log.items():
+            assert fast_log[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_fused_update_same_losses_gradients_parameters(algo: type) -> None:
+    plain, fast = twin_models(algo)
+    if isinstance(plain, LSAC):
+        assert plain.replay_buffer.edge_size >= 32, "the test needs the edge minibatch active"
+    assert plain.policy.optimizer_kwargs == {} and fast.policy.optimizer_kwargs == {"foreach": True}
+    grads_plain = recorded_grads(model_optimizers(plain))
+    grads_fast = recorded_grads(model_optimizers(fast))
+    assert_same_logs(train_both(plain, fast, steps=3), algo)
+    for name, steps in grads_plain.items():
+        assert len(steps) == len(grads_fast[name]) == 3, name
+        for step_plain, step_fast in zip(steps, grads_fast[name], strict=True):
+            for g_plain, g_fast in zip(step_plain, step_fast, strict=True):
+                assert close(g_fast, g_plain), name
+            assert any(g.abs().sum() > 0 for g in step_plain), f"{name}: all-zero gradients test nothing"
+    for (key, p_plain), p_fast in zip(plain.policy.state_dict().items(), fast.policy.state_dict().values(), strict=True):
+        assert th.allclose(p_fast, p_plain, atol=ATOL, rtol=1e-4), key
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_critic_ensemble_same_losses_gradients_parameters(algo: type) -> None:
+    plain, fast = twin_models(algo, critic_ensemble=True)
+    assert isinstance(fast.critic, EnsembleContinuousCritic) and isinstance(fast.critic_target, EnsembleContinuousCritic)
+    grads_plain = recorded_grads(model_optimizers(plain, with_critic=False))
+    grads_fast = recorded_grads(model_optimizers(fast, with_critic=False))
+    assert_same_logs(train_both(plain, fast, steps=3), algo)
+    for name, steps in grads_plain.items():  # the actor's gradient goes through the (stacked) critic
+        for step_plain, step_fast in zip(steps, grads_fast[name], strict=True):
+            for g_plain, g_fast in zip(step_plain, step_fast, strict=True):
+                assert close(g_fast, g_plain), name
+    for net in ("critic", "critic_target"):
+        exported = copy.deepcopy(getattr(plain, net))
+        export_members(getattr(fast, net).q_net, exported.q_networks)
+        for p_plain, p_fast in zip(getattr(plain, net).parameters(), exported.parameters(), strict=True):
+            assert th.allclose(p_fast, p_plain, atol=ATOL, rtol=1e-4), net
+    assert th.allclose(fast.actor.mu.weight, plain.actor.mu.weight, atol=ATOL, rtol=1e-4)
+
+
+def test_lyapunov_delta_fast_equals_plain_on_a_hand_batch() -> None:
+    """The split evaluation of Delta L: same value, same gradient into pi(s'), none into L_c."""
+    plain, fast = twin_models(LSAC)
+    data = plain.replay_buffer.sample(16, edge_batch_size=16)
+    edge = type(data)(*(field[16:] for field in data[:-1]))
+    actions = (th.rand(16, 1) * 2 - 1).requires_grad_(True)
+    actions_fast = actions.detach().clone().requires_grad_(True)
+    delta_plain, delta_fast = plain.lyapunov_delta(edge, actions), fast.lyapunov_delta(edge, actions_fast)
+    assert close(delta_fast, delta_plain)
+    delta_plain.backward()
+    delta_fast.backward()
+    assert actions.grad is not None and actions_fast.grad is not None and close(actions_fast.grad, actions.grad)
+    assert all(p.grad is None for p in fast.lyapunov.parameters())
+
+
+def test_critic_ensemble_save_load_round_trip(tmp_path) -> None:
+    model = make_safe_sac(LSAC, fused_update=True, critic_ensemble=True)
+    obs = th.randn(8, 3)
+    actions = th.rand(8, 1) * 2 - 1
+    model.save(tmp_path / "m.zip")
+    loaded = LSAC.load(tmp_path / "m.zip", env=pendulum())
+    assert isinstance(loaded.critic, EnsembleContinuousCritic) and loaded.fused_update
+    with th.no_grad():
+        for a, b in zip(model.critic(obs, actions), loaded.critic(obs, actions), strict=True):
+            assert th.equal(a, b)
+
+
+def test_foreach_optimizer_kwargs() -> None:
+    assert foreach_optimizer_kwargs({}) == {"optimizer_kwargs": {"foreach": True}}
+    kept = {"optimizer_kwargs": {"fused": True, "eps": 1e-5}, "net_arch": [8]}
+    assert foreach_optimizer_kwargs(kept) == kept
+    assert foreach_optimizer_kwargs({"optimizer_kwargs": {"eps": 1e-5}}) == {
+        "optimizer_kwargs": {"eps": 1e-5, "foreach": True}
+    }
+    assert foreach_optimizer_kwargs({"optimizer_class": th.optim.LBFGS}) == {"optimizer_class": th.optim.LBFGS}
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="needs a CUDA device")
+def test_lsac_trains_on_cuda() -> None:
+    model = LSAC(
+        "MlpPolicy", pendulum(), learning_starts=64, batch_size=32, policy_kwargs={"net_arch": [16, 16]}, device="cuda"
+    )
+    model.learn(200)
+    assert model.critic.q_networks[0][0].weight.device.type == "cuda"

@@ -26,6 +26,7 @@ import inspect
 import itertools
 import math
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
@@ -371,6 +372,29 @@ def polyak_update_foreach(params: Iterable[th.Tensor], target_params: Iterable[t
         th._foreach_add_(target_data, [source.data for source in sources], alpha=tau)
 
 
+def foreach_optimizer_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    ``policy_kwargs`` with ``optimizer_kwargs["foreach"] = True`` added when the optimizer class accepts it and
+    neither ``foreach`` nor ``fused`` is set. For Adam the foreach implementation gives bit-identical results to
+    the default for-loop one, with one kernel per operation over all tensors instead of one per tensor.
+
+    :param policy_kwargs: an algorithm's ``policy_kwargs`` (not modified)
+    :return: a new dict
+    """
+    optimizer_class = policy_kwargs.get("optimizer_class", th.optim.Adam)
+    optimizer_kwargs = dict(policy_kwargs.get("optimizer_kwargs") or {})
+    if "foreach" in optimizer_kwargs or "fused" in optimizer_kwargs:
+        return dict(policy_kwargs)
+    try:
+        accepts_foreach = "foreach" in inspect.signature(optimizer_class).parameters
+    except (TypeError, ValueError):
+        accepts_foreach = False
+    if not accepts_foreach:
+        return dict(policy_kwargs)
+    optimizer_kwargs["foreach"] = True
+    return {**policy_kwargs, "optimizer_kwargs": optimizer_kwargs}
+
+
 def fused_adam_available(device: th.device | str) -> bool:
     """
     :param device: a torch device
@@ -393,6 +417,7 @@ __all__ = [
     "EnsembleContinuousCritic",
     "StackedMLP",
     "export_members",
+    "foreach_optimizer_kwargs",
     "fused_adam_available",
     "linear_layers",
     "load_members",

@@ -27,6 +27,7 @@ from torch.nn import functional as F
 
 from sb3_lyapunov.common.cost import reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import check_eta
+from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update_foreach
 from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
@@ -87,6 +88,10 @@ class SafeSAC(CostLoggingMixin, SAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate of the multiplier.
     :param lambda_max: Upper bound of the multiplier.
+    :param fused_update: The fast update path (default), the same arithmetic as the plain one: Polyak updates of
+        all target networks in two ``torch._foreach_*`` calls (bit-identical to SB3's ``polyak_update``),
+        ``foreach=True`` for the policy's optimizers unless ``optimizer_kwargs`` choose (bit-identical to the
+        for-loop Adam), and subclass-specific savings. ``False``: SB3's plain loops.
     """
 
     replay_buffer: CostReplayBuffer  # type: ignore[assignment]
@@ -117,6 +122,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -175,6 +181,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         self.lambda_max = _check_positive("lambda_max", lambda_max)
         self.lambda_learning_rate = _check_positive("lambda_learning_rate", lambda_learning_rate)
         self.lambda_init = float(lambda_init)
+        self.fused_update = bool(fused_update)
         if not math.isfinite(self.lambda_init) or not 0.0 <= self.lambda_init <= self.lambda_max:
             raise ValueError(f"lambda_init must be in [0, lambda_max={self.lambda_max}], got {lambda_init}")
         if _init_setup_model:
@@ -190,6 +197,8 @@ class SafeSAC(CostLoggingMixin, SAC):
             raise ValueError(f"replay_buffer_kwargs['eta']={kwargs['eta']} differs from eta={self.eta}; set eta only.")
         kwargs.update(eta=self.eta, env_name=vec_env_name(self.env))
         self.replay_buffer_kwargs = kwargs
+        if self.fused_update:
+            self.policy_kwargs = foreach_optimizer_kwargs(self.policy_kwargs)
         super()._setup_model()
         self.actor_lr_schedule = _schedule(self.actor_learning_rate)
         update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1))
@@ -352,7 +361,14 @@ class SafeSAC(CostLoggingMixin, SAC):
         :param gradient_step: Index of the gradient step in this ``train()`` call.
         :param extra: Further networks and their targets.
         """
-        if gradient_step % self.target_update_interval == 0:
+        if gradient_step % self.target_update_interval != 0:
+            return
+        if self.fused_update:
+            nets = [(self.critic, self.critic_target), *extra]
+            sources = [param for net, _ in nets for param in net.parameters()]
+            polyak_update_foreach(sources, [param for _, target in nets for param in target.parameters()], self.tau)
+            polyak_update_foreach(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+        else:
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
             for net, target in extra:

@@ -75,6 +75,9 @@ class LSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
     :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier (80, as the authors).
+    :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
+        foreach Adam, and ``L_c(s, a)`` of the decrease evaluated without a graph (its gradient is
+        not used). The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -122,6 +125,7 @@ class LSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -165,6 +169,7 @@ class LSAC(SafeSAC):
             lambda_init=lambda_init,
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
+            fused_update=fused_update,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
             use_sde_at_warmup=use_sde_at_warmup,
@@ -236,12 +241,19 @@ class LSAC(SafeSAC):
         :param next_actions_pi: ``pi(s')`` for them, with gradient into the actor.
         :return: The scalar ``Delta L``.
         """
-        n = edge.observations.shape[0]
-        with frozen(self.lyapunov.parameters()):
-            values = self.lyapunov(
-                th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
-            )
-        value_sa, value_next = values[:n], values[n:]
+        if self.fused_update:
+            # L_c(s, a) carries no gradient: evaluated without a graph, the backward pass skips those rows.
+            with th.no_grad():
+                value_sa = self.lyapunov(edge.observations, edge.actions)
+            with frozen(self.lyapunov.parameters()):
+                value_next = self.lyapunov(edge.next_observations, next_actions_pi)
+        else:
+            n = edge.observations.shape[0]
+            with frozen(self.lyapunov.parameters()):
+                values = self.lyapunov(
+                    th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
+                )
+            value_sa, value_next = values[:n], values[n:]
         return (value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge).mean()
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:

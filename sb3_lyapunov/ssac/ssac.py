@@ -54,6 +54,8 @@ class SSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier.
+    :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
+        and foreach Adam. The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -97,6 +99,7 @@ class SSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -136,6 +139,7 @@ class SSAC(SafeSAC):
             lambda_init=lambda_init,
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
+            fused_update=fused_update,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
             use_sde_at_warmup=use_sde_at_warmup,
