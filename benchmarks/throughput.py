@@ -21,16 +21,30 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 import gymnasium as gym
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.common.logging import CostLoggerCallback
 
-ALGOS = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
+#: name -> (algorithm, extra constructor keywords). ``-plain``: SB3's plain update loops (``fused_update=False``);
+#: ``-ens``: the twin Q critic as one stacked ensemble; ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
+#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default).
+ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
+    "sac": (SAC, {}),
+    "sac-fusedadam": (SAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
+    "lsac": (LSAC, {}),
+    "lsac-plain": (LSAC, {"fused_update": False}),
+    "lsac-ens": (LSAC, {"policy_kwargs": {"critic_ensemble": True}}),
+    "lsac-fusedadam": (LSAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
+    "ssac": (SSAC, {}),
+    "ssac-plain": (SSAC, {"fused_update": False}),
+}
 
 
 def make_env(env_id: str, velocity_limit: float) -> gym.Env:
@@ -51,7 +65,7 @@ def timed_learn(model: BaseAlgorithm, steps: int, name: str) -> float:
     :param name: The algorithm's name (SB3's SAC gets the cost logger, as ours log costs themselves).
     :return: Environment steps per second.
     """
-    callback = CostLoggerCallback() if name == "sac" else None
+    callback = CostLoggerCallback() if name.startswith("sac") else None
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False, callback=callback)
     return steps / (time.perf_counter() - start)
@@ -67,13 +81,15 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=100, help="untimed training steps before timing")
     parser.add_argument("--velocity-limit", type=float, default=0.5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--device", default="cpu", help="torch device of every model (cpu, cuda)")
     args = parser.parse_args()
     th.set_num_threads(1)
 
     for env_id in args.env_ids:
-        models: dict[str, BaseAlgorithm] = {}
+        models: dict[str, OffPolicyAlgorithm] = {}
         for name in args.algos:
-            model = ALGOS[name](
+            algo, extra = ALGOS[name]
+            model = algo(
                 "MlpPolicy",
                 make_env(env_id, args.velocity_limit),
                 learning_starts=args.learning_starts,
@@ -82,8 +98,10 @@ def main() -> None:
                 gradient_steps=1,
                 seed=args.seed,
                 verbose=0,
+                device=args.device,
+                **extra,
             )
-            callback = CostLoggerCallback() if name == "sac" else None
+            callback = CostLoggerCallback() if name.startswith("sac") else None
             model.learn(args.learning_starts + args.warmup, callback=callback)
             models[name] = model
         speeds: dict[str, list[float]] = {name: [] for name in args.algos}
@@ -94,14 +112,21 @@ def main() -> None:
         print(f"{env_id}: {args.rounds} rounds x {args.steps} steps, 1 gradient step per env step, 1 torch thread")
         for name in args.algos:
             rounds = ", ".join(f"{value:.1f}" for value in speeds[name])
-            extra = ""
+            note = ""
             model = models[name]
             if isinstance(model, LSAC):
-                extra = f"  (edge buffer {model.replay_buffer.edge_size} transitions)"
-            print(f"  {name:5s} {medians[name]:7.1f} steps/s  [rounds: {rounds}]{extra}")
+                note = f"  (edge buffer {model.replay_buffer.edge_size} transitions)"
+            print(f"  {name:14s} {medians[name]:7.1f} steps/s  [rounds: {rounds}]{note}")
         if "sac" in medians:
-            ratios = ", ".join(f"{name}/sac = {medians[name] / medians['sac']:.3f}" for name in args.algos if name != "sac")
-            print(f"  ratios: {ratios}", flush=True)
+            print("  ratio to sac in the same round: median [min, max]")
+            for name in args.algos:
+                if name != "sac":
+                    per_round = [value / ref for value, ref in zip(speeds[name], speeds["sac"], strict=True)]
+                    print(
+                        f"    {name}/sac = {statistics.median(per_round):.3f} [{min(per_round):.3f}, {max(per_round):.3f}]"
+                        f"  (ratio of medians {medians[name] / medians['sac']:.3f})",
+                        flush=True,
+                    )
 
 
 if __name__ == "__main__":
