@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 from stable_baselines3.common.monitor import load_results
 
-#: Moving-average window (episodes) of the learning curves, per environment (episodes are 250 / 65 steps).
+#: Moving-average window (episodes) of the off-policy learning curves (episodes are 250 / 65 steps; 50 on-policy).
 WINDOWS = {"CartPoleSafe-v0": 10, "PointCircle-v0": 10}
 
 
@@ -201,10 +201,19 @@ def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
 
 def plot(args: list[str]) -> None:
     """
-    :param args: Arguments of ``python -m sb3_lyapunov.plot``.
+    Run the plot command, then store the PNG with a 256-colour palette (Pillow) to keep it small.
+
+    :param args: Arguments of ``python -m sb3_lyapunov.plot`` (the last one is the output path).
     """
     print("python -m sb3_lyapunov.plot " + " ".join(args), flush=True)
     subprocess.run([sys.executable, "-m", "sb3_lyapunov.plot", *args], check=True)
+    output = args[-1]
+    if output.endswith(".png"):
+        from PIL import Image
+
+        with Image.open(output) as image:
+            small = image.convert("RGB").quantize(colors=256)
+        small.save(output, optimize=True)
 
 
 def zoo_tree(results: list[dict[str, Any]], root: str, extra: dict[str, list[dict[str, Any]]] | None = None) -> str:
@@ -317,7 +326,8 @@ def main() -> None:
                     ]
                 }
             tree = zoo_tree(members, os.path.join(tmp, experiment), extra)
-            window = str(WINDOWS.get(env_id, 10))
+            # On-policy runs have many more (short, early) episodes: a wider window.
+            window = str(50 if experiment.startswith("onpolicy_") else WINDOWS.get(env_id, 10))
             output = os.path.join(out_figures, f"{experiment}.png")
             plot(["learning", "-f", tree, "-e", env_id, "--source", "monitor", "-w", window, "-o", output])
             if experiment.startswith("offpolicy_"):
