@@ -2,7 +2,7 @@
 
 This is README's main job::
 
-    python examples/train_lsac_cartpole.py                 # 20k steps, seed 0, a few minutes on one CPU core
+    python examples/train_lsac_cartpole.py                 # 20k steps, seed 0: about 5-10 minutes on one CPU core
     python examples/train_lsac_cartpole.py --steps 50000 --seed 1
 
 The hyperparameters are the paper's (Table 1, CartPole-Safe column): Lyapunov candidate "value",
