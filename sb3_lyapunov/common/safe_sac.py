@@ -222,9 +222,8 @@ class SafeSAC(CostLoggingMixin, SAC):
         if resets_env:
             assert self.env is not None
             # Episodes cut by this reset end here (as truncations); the new ones start from reset's cost.
-            # (``unwrapped``: VecEnvWrappers such as VecNormalize keep their own, empty, ``reset_infos``.)
             self.replay_buffer.end_episodes()
-            self.replay_buffer.start_episodes(reset_costs(self.env.unwrapped))
+            self.replay_buffer.start_episodes(reset_costs(self.env))
         return result
 
     def _store_transition(
@@ -239,7 +238,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         if np.any(dones):
             assert self.env is not None
-            replay_buffer.start_episodes(reset_costs(self.env.unwrapped), dones)
+            replay_buffer.start_episodes(reset_costs(self.env), dones)
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """
