@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import sb3_lyapunov
 from sb3_lyapunov import LSAC
 from sb3_lyapunov.common.cost import CostInfoWrapper, MissingCostError
-from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
+from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
 from sb3_lyapunov.envs import SAFE_ENVS
 
@@ -85,10 +85,38 @@ def test_multiplier_never_exceeds_max_and_has_no_wind_up():
     assert multiplier.value.item() < 2.0
 
 
+def test_log_multiplier_moves_by_a_constant_factor_whatever_the_violation():
+    for violation in (1e-3, 1.0, 1e3):
+        multiplier = BoundedLagrangeMultiplier(0.8, 80.0, learning_rate=0.1, parameterization="log")
+        multiplier.step(th.tensor(violation))  # Adam's first step is lr in log(lambda)
+        assert multiplier.value.item() == pytest.approx(0.8 * np.exp(0.1), rel=1e-5)
+        multiplier = BoundedLagrangeMultiplier(0.8, 80.0, learning_rate=0.1, parameterization="log")
+        multiplier.step(th.tensor(-violation))
+        assert multiplier.value.item() == pytest.approx(0.8 * np.exp(-0.1), rel=1e-5)
+
+
+def test_log_multiplier_stays_in_its_bounds_and_turns_back_soon():
+    multiplier = BoundedLagrangeMultiplier(0.8, 2.0, learning_rate=0.1, parameterization="log")
+    for _ in range(500):
+        multiplier.step(th.tensor(10.0))
+        assert multiplier.value.item() <= 2.0 * (1 + 1e-6)
+    assert multiplier.value.item() == pytest.approx(2.0)
+    # Adam's momentum holds it at the bound for a few steps only: the clamped parameter has no excess.
+    for _ in range(10):
+        multiplier.step(th.tensor(-10.0))
+    assert multiplier.value.item() < 1.99
+    for _ in range(2000):
+        multiplier.step(th.tensor(-10.0))
+        assert multiplier.value.item() >= 2.0 * LOG_FLOOR_RATIO * (1 - 1e-5)
+    assert multiplier.value.item() == pytest.approx(2.0 * LOG_FLOOR_RATIO, rel=1e-5)
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
         ({"init_value": 0.8, "max_value": 0.0, "learning_rate": 0.1}, "lambda_max"),
+        ({"init_value": 0.0, "max_value": 1.0, "learning_rate": 0.1, "parameterization": "log"}, "lambda_init"),
+        ({"init_value": 0.5, "max_value": 1.0, "learning_rate": 0.1, "parameterization": "exp"}, "lambda_parameterization"),
         ({"init_value": -1.0, "max_value": 1.0, "learning_rate": 0.1}, "lambda_init"),
         ({"init_value": 2.0, "max_value": 1.0, "learning_rate": 0.1}, "lambda_init"),
         ({"init_value": 0.5, "max_value": 1.0, "learning_rate": 0.0}, "lambda_learning_rate"),
@@ -237,6 +265,8 @@ def test_lyapunov_value_shape_and_average():
         ({"lambda_max": 0.0}, ValueError, "lambda_max"),
         ({"lambda_init": 100.0}, ValueError, "lambda_init"),
         ({"lambda_learning_rate": -1.0}, ValueError, "lambda_learning_rate"),
+        ({"lambda_parameterization": "exp"}, ValueError, "lambda_parameterization"),
+        ({"lambda_init": 0.0, "lambda_parameterization": "log"}, ValueError, "lambda_init"),
         ({"lyapunov_candidate": "norm"}, ValueError, "lyapunov_candidate"),
         ({"lyapunov_output": "abs"}, ValueError, "lyapunov_output"),
         ({"edge_batch_size": 0}, ValueError, "edge_batch_size"),
@@ -334,9 +364,10 @@ def test_short_learn_on_every_safe_env(env_id):
 # --- save / load ---
 
 
-def test_save_load_round_trip_and_resume(tmp_path):
+@pytest.mark.parametrize("parameterization", ["linear", "log"])
+def test_save_load_round_trip_and_resume(tmp_path, parameterization):
     env = pendulum(0.0)
-    model = small_lsac(env, lambda_learning_rate=0.05)
+    model = small_lsac(env, lambda_learning_rate=0.05, lambda_parameterization=parameterization)
     model.learn(300)
     assert model.replay_buffer.edge_size >= model.batch_size  # lambda and the edge buffer have moved
     assert model.lagrange.value.item() != pytest.approx(0.8)
@@ -364,7 +395,8 @@ def test_save_load_round_trip_and_resume(tmp_path):
         mine_state, their_state = first.state_dict(), second.state_dict()
         assert mine_state["param_groups"] == their_state["param_groups"], name
         assert mine_state["state"].keys() == their_state["state"].keys(), name
-        assert mine_state["state"] or name == "lagrange.optimizer", name  # plain SGD keeps no state
+        plain_sgd = name == "lagrange.optimizer" and parameterization == "linear"  # keeps no state
+        assert mine_state["state"] or plain_sgd, name
         for idx, state in mine_state["state"].items():
             for key, value in state.items():
                 th.testing.assert_close(value, their_state["state"][idx][key])

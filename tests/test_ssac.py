@@ -76,6 +76,18 @@ def test_lambda_moves_with_the_sign_of_the_constraint(cost_limit):
     assert "train/cost_critic_loss" in model.logger.name_to_value
 
 
+@pytest.mark.parametrize("cost_limit", [0.0, 1e6])
+def test_log_lambda_moves_by_a_factor_with_the_sign_of_the_constraint(cost_limit):
+    model = small_ssac(cost_limit=cost_limit, lambda_learning_rate=0.01, lambda_parameterization="log")
+    model.set_logger(configure(None, []))
+    fill(model)
+    constant_critic(model.cost_critic, 0.3)
+    before = model.lagrange.value.item()
+    model.train(gradient_steps=1, batch_size=32)
+    sign = 1.0 if cost_limit == 0.0 else -1.0  # the constraint value is 0.3 - cost_limit
+    assert model.lagrange.value.item() == pytest.approx(before * np.exp(sign * 0.01), rel=1e-5)
+
+
 def test_lambda_falls_to_zero_and_stops_when_constraint_is_satisfied():
     model = small_ssac(cost_limit=1e6, lambda_learning_rate=1e-3)
     model.set_logger(configure(None, []))

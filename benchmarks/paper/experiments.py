@@ -137,29 +137,48 @@ def ablation_safe_x(
     ]
 
 
+def lsac_investigation(
+    experiment: str, group: str, hyperparams: tuple[tuple[str, str], ...], steps: int, seeds: tuple[int, ...]
+) -> list[Job]:
+    """
+    An investigation run: LSAC on CartPoleSafe-v0 with hyperparameter overrides, evaluated as the main runs.
+
+    :param experiment: Experiment name.
+    :param group: Curve label.
+    :param hyperparams: Overrides (``-params`` of the zoo, values as Python source).
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :return: The jobs.
+    """
+    env_id = "CartPoleSafe-v0"
+    return [
+        Job(experiment, group, "lsac", env_id, seed, steps, hyperparams=hyperparams, recovery=True, certificate=True)
+        for seed in seeds
+    ]
+
+
 def lambda_learning_rate(steps: int, seeds: tuple[int, ...] = (0,), rate: float = 3e-3) -> list[Job]:
     """
-    Investigation: LSAC on CartPoleSafe-v0 with a 10x faster Lagrange multiplier (default 3e-4; the
-    paper's Table 1 gives no multiplier learning rate), to tell a slow multiplier from a budget problem.
+    Investigation: a 10x faster Lagrange multiplier (default 3e-4; the paper's Table 1 gives no multiplier
+    learning rate), to tell a slow multiplier from a budget problem.
 
     :param steps: Training steps per run.
     :param seeds: Seeds.
     :param rate: The multiplier's learning rate.
     :return: The jobs.
     """
-    group = f"lsac_lambda_lr={rate:g}"
     hyperparams = (("lambda_learning_rate", repr(rate)),)
-    return [
-        Job(
-            "investigate_lambda_lr",
-            group,
-            "lsac",
-            "CartPoleSafe-v0",
-            seed,
-            steps,
-            hyperparams=hyperparams,
-            recovery=True,
-            certificate=True,
-        )
-        for seed in seeds
-    ]
+    return lsac_investigation("investigate_lambda_lr", f"lsac_lambda_lr={rate:g}", hyperparams, steps, seeds)
+
+
+def lambda_log(steps: int, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+    """
+    Investigation: the multiplier learnt as ``log(lambda)`` by Adam (``lambda_parameterization="log"``), whose
+    steps change ``lambda`` by a constant factor whatever the size of the violation.
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :return: The jobs.
+    """
+    hyperparams = (("lambda_parameterization", "'log'"),)
+    return lsac_investigation("investigate_lambda_log", "lsac_lambda=log", hyperparams, steps, seeds)

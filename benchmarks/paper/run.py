@@ -44,6 +44,7 @@ from experiments import (
     Job,
     ablation_safe_x,
     lambda_learning_rate,
+    lambda_log,
     off_policy,
     on_policy,
 )
@@ -64,7 +65,7 @@ CPU_STEPS = {
     "ablation": 10_000,
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
-EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr"]
+EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-log"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -87,7 +88,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
                 jobs += ablation_safe_x(CPU_STEPS["ablation"], (seed,))
         return jobs
     if name == "investigate-lambda-lr":
-        return lambda_learning_rate(steps or CPU_STEPS["ablation"], seeds or (0,))
+        return lambda_learning_rate(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or (0,))
+    if name == "investigate-lambda-log":
+        return lambda_log(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))

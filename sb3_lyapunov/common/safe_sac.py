@@ -28,7 +28,7 @@ from torch.nn import functional as F
 from sb3_lyapunov.common.cost import reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import check_eta
 from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update_foreach
-from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
+from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
 
@@ -88,6 +88,8 @@ class SafeSAC(CostLoggingMixin, SAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate of the multiplier.
     :param lambda_max: Upper bound of the multiplier.
+    :param lambda_parameterization: ``"linear"`` (SGD on ``lambda``) or ``"log"`` (Adam on ``log(lambda)``), see
+        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
     :param fused_update: The fast update path (default), the same arithmetic as the plain one: Polyak updates of
         all target networks in two ``torch._foreach_*`` calls (bit-identical to SB3's ``polyak_update``),
         ``foreach=True`` for the policy's optimizers unless ``optimizer_kwargs`` choose (bit-identical to the
@@ -122,6 +124,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        lambda_parameterization: LambdaParameterization = "linear",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
@@ -181,9 +184,10 @@ class SafeSAC(CostLoggingMixin, SAC):
         self.lambda_max = _check_positive("lambda_max", lambda_max)
         self.lambda_learning_rate = _check_positive("lambda_learning_rate", lambda_learning_rate)
         self.lambda_init = float(lambda_init)
+        self.lambda_parameterization = lambda_parameterization
         self.fused_update = bool(fused_update)
-        if not math.isfinite(self.lambda_init) or not 0.0 <= self.lambda_init <= self.lambda_max:
-            raise ValueError(f"lambda_init must be in [0, lambda_max={self.lambda_max}], got {lambda_init}")
+        # Validates lambda_init against lambda_max and the parameterization before any model is built.
+        BoundedLagrangeMultiplier(self.lambda_init, self.lambda_max, self.lambda_learning_rate, lambda_parameterization)
         if _init_setup_model:
             self._setup_model()
 
@@ -203,7 +207,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         self.actor_lr_schedule = _schedule(self.actor_learning_rate)
         update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1))
         self.lagrange = BoundedLagrangeMultiplier(
-            self.lambda_init, self.lambda_max, self.lambda_learning_rate, device=self.device
+            self.lambda_init, self.lambda_max, self.lambda_learning_rate, self.lambda_parameterization, device=self.device
         )
         self._critic_params = [param for group in self.critic.optimizer.param_groups for param in group["params"]]
 

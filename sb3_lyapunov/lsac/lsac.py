@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import update_learning_rate
 from torch.nn import functional as F
 
+from sb3_lyapunov.common.lagrange import LambdaParameterization
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
 from sb3_lyapunov.common.safe_sac import SafeSAC, _check_learning_rate, _check_positive, _schedule, frozen
 from sb3_lyapunov.lsac.policies import LYAPUNOV_OUTPUTS, LSACPolicy, LyapunovCritic, MlpPolicy
@@ -75,6 +76,9 @@ class LSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
     :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier (80, as the authors).
+    :param lambda_parameterization: ``"linear"``: plain gradient ascent on ``lambda`` (Algorithm 1);
+        ``"log"``: Adam on ``log(lambda)``, steps of a constant factor (see
+        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`).
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         foreach Adam, and ``L_c(s, a)`` of the decrease evaluated without a graph (its gradient is
         not used). The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
@@ -125,6 +129,7 @@ class LSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        lambda_parameterization: LambdaParameterization = "linear",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
@@ -169,6 +174,7 @@ class LSAC(SafeSAC):
             lambda_init=lambda_init,
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
+            lambda_parameterization=lambda_parameterization,
             fused_update=fused_update,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,

@@ -13,6 +13,7 @@ from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from torch.nn import functional as F
 
+from sb3_lyapunov.common.lagrange import LambdaParameterization
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
 from sb3_lyapunov.common.safe_sac import SafeSAC, frozen
 from sb3_lyapunov.ssac.policies import MlpPolicy, SSACPolicy
@@ -54,6 +55,9 @@ class SSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
     :param lambda_max: Upper bound of the multiplier.
+    :param lambda_parameterization: ``"linear"``: plain gradient ascent on ``lambda`` (Algorithm 1);
+        ``"log"``: Adam on ``log(lambda)``, steps of a constant factor (see
+        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`).
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         and foreach Adam. The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param use_sde: Whether to use generalized State Dependent Exploration.
@@ -99,6 +103,7 @@ class SSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
+        lambda_parameterization: LambdaParameterization = "linear",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
@@ -139,6 +144,7 @@ class SSAC(SafeSAC):
             lambda_init=lambda_init,
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
+            lambda_parameterization=lambda_parameterization,
             fused_update=fused_update,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
