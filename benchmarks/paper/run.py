@@ -326,6 +326,7 @@ def main() -> None:
     parser.add_argument("--paper-budget", action="store_true", help="the zoo files' n_timesteps (3e5 ... 3e6)")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds (default 0 1 2; ablation: 0)")
     parser.add_argument("--jobs", type=int, default=1, help="runs in parallel (one core each)")
+    parser.add_argument("--groups", nargs="+", default=None, help="only these curve labels (e.g. the algorithms ssac sac)")
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--recovery-episodes", type=int, default=30)
     parser.add_argument("--cert-episodes", type=int, default=50)
@@ -338,6 +339,10 @@ def main() -> None:
     if args.experiment is None:
         parser.error("an experiment is required")
     jobs = build_jobs(args.experiment, args.steps, tuple(args.seeds) if args.seeds else None, args.paper_budget)
+    if args.groups:
+        jobs = [job for job in jobs if job.group in args.groups]
+        if not jobs:
+            parser.error(f"no job of {args.experiment} in the groups {args.groups}")
     settings = {
         "eval_episodes": args.eval_episodes,
         "recovery_episodes": args.recovery_episodes,
