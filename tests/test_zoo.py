@@ -186,6 +186,22 @@ def test_hook_restores_the_real_loader():
     assert rl_zoo3.utils.__spec__.loader is rl_zoo3.utils.__loader__
 
 
+PTH_LINE = (REPO_ROOT / "sb3_lyapunov_zoo_hook.pth").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("reachable", [True, False])
+def test_pth_line_installs_the_hook_and_is_silent_when_the_module_is_gone(tmp_path, reachable):
+    # -S: no site-packages start-up files; the hook module is reachable only through PYTHONPATH.
+    code = f"import sys\n{PTH_LINE}\nprint(any(type(f).__name__ == 'ZooImportHook' for f in sys.meta_path))"
+    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", sb3_lyapunov_zoo_hook.DISABLE_ENV_VAR)}
+    if reachable:
+        env["PYTHONPATH"] = str(Path(sb3_lyapunov_zoo_hook.__file__).parent)
+    command = [sys.executable, "-S", "-c", code]
+    proc = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert proc.stdout.strip() == str(reachable)
+
+
 def test_install_respects_the_disable_variable(monkeypatch):
     meta_path = [finder for finder in sys.meta_path if not isinstance(finder, sb3_lyapunov_zoo_hook.ZooImportHook)]
     monkeypatch.setattr(sys, "meta_path", meta_path)
