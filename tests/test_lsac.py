@@ -192,10 +192,17 @@ def fill(model, steps: int = 300) -> None:
     model.learning_starts = 0
 
 
-def test_train_step_moves_lambda_with_the_sign_of_the_decrease():
+@pytest.mark.parametrize("parameterization", ["log", "linear"])
+def test_train_step_moves_lambda_with_the_sign_of_the_decrease(parameterization):
     moved = set()
     for alpha3, candidate in [(1e-3, "value"), (50.0, "value"), (1e-3, "cost")]:
-        model = small_lsac(pendulum(0.0), alpha3=alpha3, lyapunov_candidate=candidate, lambda_learning_rate=0.01)
+        model = small_lsac(
+            pendulum(0.0),
+            alpha3=alpha3,
+            lyapunov_candidate=candidate,
+            lambda_learning_rate=0.01,
+            lambda_parameterization=parameterization,
+        )
         model.set_logger(configure(None, []))
         fill(model)
         assert model.replay_buffer.edge_size >= model.batch_size
@@ -203,8 +210,11 @@ def test_train_step_moves_lambda_with_the_sign_of_the_decrease():
         model.train(gradient_steps=1, batch_size=model.batch_size)
         delta = model.logger.name_to_value["train/lyapunov_delta"]
         after = model.lagrange.value.item()
-        # Plain gradient ascent on lambda * delta (Algorithm 1): lambda + lr * delta, clamped at 0.
-        assert after == pytest.approx(max(before + 0.01 * delta, 0.0), rel=1e-5), (alpha3, candidate, delta)
+        # linear: plain gradient ascent (Algorithm 1), lambda + lr * delta clamped at 0;
+        # log: Adam's first step on log(lambda) is lr * sign(delta).
+        linear = max(before + 0.01 * delta, 0.0)
+        expected = linear if parameterization == "linear" else before * np.exp(0.01 * np.sign(delta))
+        assert after == pytest.approx(expected, rel=1e-5), (alpha3, candidate, delta)
         assert model.logger.name_to_value["train/lambda"] == pytest.approx(after)
         moved.add(np.sign(delta))
     # A large alpha3 makes the decrease condition easy (delta < 0): both directions are exercised.

@@ -61,8 +61,8 @@ def fill(model: SSAC, steps: int = 200) -> None:
 
 
 @pytest.mark.parametrize("cost_limit", [0.0, 1e6])
-def test_lambda_moves_with_the_sign_of_the_constraint(cost_limit):
-    model = small_ssac(cost_limit=cost_limit, lambda_learning_rate=0.01)
+def test_linear_lambda_moves_with_the_sign_of_the_constraint(cost_limit):
+    model = small_ssac(cost_limit=cost_limit, lambda_learning_rate=0.01, lambda_parameterization="linear")
     model.set_logger(configure(None, []))
     fill(model)
     constant_critic(model.cost_critic, 0.3)  # E Q_c(s, pi(s)) = 0.3 before the critic's update moves it slightly
@@ -88,8 +88,8 @@ def test_log_lambda_moves_by_a_factor_with_the_sign_of_the_constraint(cost_limit
     assert model.lagrange.value.item() == pytest.approx(before * np.exp(sign * 0.01), rel=1e-5)
 
 
-def test_lambda_falls_to_zero_and_stops_when_constraint_is_satisfied():
-    model = small_ssac(cost_limit=1e6, lambda_learning_rate=1e-3)
+def test_linear_lambda_falls_to_zero_and_stops_when_constraint_is_satisfied():
+    model = small_ssac(cost_limit=1e6, lambda_learning_rate=1e-3, lambda_parameterization="linear")
     model.set_logger(configure(None, []))
     fill(model)
     model.train(gradient_steps=3, batch_size=32)

@@ -1,7 +1,8 @@
 # LSAC (Lyapunov-based Safe Actor-Critic): the paper's Table 1 (LSAC hyperparameters).
 # Common to all tasks (Table 1): minibatch 256 (replay and edge buffers), actor lr 1e-4,
 # critic lr 3e-4 (`learning_rate`), Lyapunov lr 3e-4, tau 0.005, gamma 0.99; per task: Lyapunov
-# candidate, target entropy, alpha3. lambda_init 0.8 and lambda_max 80 as in the authors' code.
+# candidate, target entropy, alpha3. lambda_init 0.8, lambda_max 80 and the multiplier learnt as log(lambda)
+# by Adam (the code default lambda_parameterization: 'log') as in the authors' code.
 # Networks (paper): actor, twin Q and Lyapunov critic 256x256 ReLU (LSAC's MlpPolicy default).
 # Cost and violations are logged by LSAC itself (rollout/ep_cost_mean, rollout/ep_violations_mean).
 # n_timesteps: the paper plots these runs against total steps (in thousands) but its text gives no

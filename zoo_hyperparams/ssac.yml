@@ -1,7 +1,8 @@
 # SSAC (safe SAC, Lagrangian cost critic): the paper's off-policy baseline.
 # Optimisation hyperparameters as LSAC's Table 1 (minibatch 256, actor lr 1e-4, critic lr 3e-4,
 # tau 0.005, gamma 0.99, per-task target entropy) so that the comparison differs only in the safety
-# mechanism; safety discount 0.5 and cost limit d = 0.5 as the authors' SSAC baseline.
+# mechanism; safety discount 0.5 and cost limit d = 0.5 as the authors' SSAC baseline; the multiplier is
+# learnt as log(lambda) by Adam (the code default lambda_parameterization: 'log'), the same rule as LSAC's.
 # Cost and violations are logged by SSAC itself.
 # n_timesteps: the paper plots these runs against total steps (in thousands) but its text gives no
 # budget; 3e5 for CartPole-Safe and Point-Circle, 1e6 for the MuJoCo tasks and Quadrotor are our choice.

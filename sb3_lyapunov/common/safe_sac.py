@@ -88,7 +88,7 @@ class SafeSAC(CostLoggingMixin, SAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate of the multiplier.
     :param lambda_max: Upper bound of the multiplier.
-    :param lambda_parameterization: ``"linear"`` (SGD on ``lambda``) or ``"log"`` (Adam on ``log(lambda)``), see
+    :param lambda_parameterization: ``"log"`` (Adam on ``log(lambda)``) or ``"linear"`` (SGD on ``lambda``), see
         :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
     :param fused_update: The fast update path (default), the same arithmetic as the plain one: Polyak updates of
         all target networks in two ``torch._foreach_*`` calls (bit-identical to SB3's ``polyak_update``),
@@ -124,7 +124,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
-        lambda_parameterization: LambdaParameterization = "linear",
+        lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,

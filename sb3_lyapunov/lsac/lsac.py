@@ -74,11 +74,13 @@ class LSAC(SafeSAC):
     :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
     :param eta: Edge threshold ``eta >= 0``: a state is in Delta when its cost is ``> eta``.
     :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
-    :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
+    :param lambda_learning_rate: Learning rate of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier (80, as the authors).
-    :param lambda_parameterization: ``"linear"``: plain gradient ascent on ``lambda`` (Algorithm 1);
-        ``"log"``: Adam on ``log(lambda)``, steps of a constant factor (see
-        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`).
+    :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
+        a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
+        the literal update of Algorithm 1, whose steps ``lr * violation`` are too small at ``lr = 3e-4`` for
+        ``lambda`` to reach the scale of the Q values within the zoo budgets (``docs/results.md``). See
+        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         foreach Adam, and ``L_c(s, a)`` of the decrease evaluated without a graph (its gradient is
         not used). The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
@@ -129,7 +131,7 @@ class LSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
-        lambda_parameterization: LambdaParameterization = "linear",
+        lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,

@@ -53,11 +53,13 @@ class SSAC(SafeSAC):
     :param cost_limit: The constraint's bound ``d`` on the expected discounted cost.
     :param cost_gamma: Discount of the cost critic, in ``[0, 1)``.
     :param lambda_init: Initial Lagrange multiplier.
-    :param lambda_learning_rate: Learning rate of the multiplier (plain gradient ascent, as Algorithm 1).
+    :param lambda_learning_rate: Learning rate of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier.
-    :param lambda_parameterization: ``"linear"``: plain gradient ascent on ``lambda`` (Algorithm 1);
-        ``"log"``: Adam on ``log(lambda)``, steps of a constant factor (see
-        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`).
+    :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
+        a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
+        the literal update of Algorithm 1, whose steps ``lr * violation`` are too small at ``lr = 3e-4`` for
+        ``lambda`` to reach the scale of the Q values within the zoo budgets (``docs/results.md``). See
+        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         and foreach Adam. The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param use_sde: Whether to use generalized State Dependent Exploration.
@@ -103,7 +105,7 @@ class SSAC(SafeSAC):
         lambda_init: float = 0.8,
         lambda_learning_rate: float = 3e-4,
         lambda_max: float = 80.0,
-        lambda_parameterization: LambdaParameterization = "linear",
+        lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
