@@ -159,26 +159,27 @@ def lsac_investigation(
 
 def lambda_learning_rate(steps: int, seeds: tuple[int, ...] = (0,), rate: float = 3e-3) -> list[Job]:
     """
-    Investigation: a 10x faster Lagrange multiplier (default 3e-4; the paper's Table 1 gives no multiplier
-    learning rate), to tell a slow multiplier from a budget problem.
+    Investigation: the paper's linear multiplier update (``lambda_parameterization="linear"``) 10x faster (3e-3
+    instead of 3e-4; the paper's Table 1 gives no multiplier learning rate), to tell a slow multiplier from a
+    budget problem.
 
     :param steps: Training steps per run.
     :param seeds: Seeds.
     :param rate: The multiplier's learning rate.
     :return: The jobs.
     """
-    hyperparams = (("lambda_learning_rate", repr(rate)),)
+    hyperparams = (("lambda_parameterization", "'linear'"), ("lambda_learning_rate", repr(rate)))
     return lsac_investigation("investigate_lambda_lr", f"lsac_lambda_lr={rate:g}", hyperparams, steps, seeds)
 
 
-def lambda_log(steps: int, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+def lambda_linear(steps: int, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
     """
-    Investigation: the multiplier learnt as ``log(lambda)`` by Adam (``lambda_parameterization="log"``), whose
-    steps change ``lambda`` by a constant factor whatever the size of the violation.
+    Investigation: the multiplier by the paper's literal update, plain gradient ascent on ``lambda``
+    (``lambda_parameterization="linear"``, LSAC's default before ``"log"``), at the default learning rate.
 
     :param steps: Training steps per run.
     :param seeds: Seeds.
     :return: The jobs.
     """
-    hyperparams = (("lambda_parameterization", "'log'"),)
-    return lsac_investigation("investigate_lambda_log", "lsac_lambda=log", hyperparams, steps, seeds)
+    hyperparams = (("lambda_parameterization", "'linear'"),)
+    return lsac_investigation("investigate_lambda_linear", "lsac_lambda=linear", hyperparams, steps, seeds)

@@ -44,7 +44,7 @@ from experiments import (
     Job,
     ablation_safe_x,
     lambda_learning_rate,
-    lambda_log,
+    lambda_linear,
     off_policy,
     on_policy,
 )
@@ -65,7 +65,7 @@ CPU_STEPS = {
     "ablation": 10_000,
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
-EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-log"]
+EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -89,8 +89,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return jobs
     if name == "investigate-lambda-lr":
         return lambda_learning_rate(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or (0,))
-    if name == "investigate-lambda-log":
-        return lambda_log(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
+    if name == "investigate-lambda-linear":
+        return lambda_linear(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
