@@ -231,6 +231,8 @@ def zoo_tree(results: list[dict[str, Any]], root: str, extra: dict[str, list[dic
     for group, more in (extra or {}).items():
         groups.setdefault(group, []).extend(more)
     for group, members in groups.items():
+        if not members:
+            continue
         os.makedirs(os.path.join(root, group), exist_ok=True)
         for result in members:
             job = result["job"]
@@ -316,14 +318,17 @@ def main() -> None:
                     ]
                 }
             if experiment.startswith("investigate_"):
-                # Beside the default LSAC runs of the same seeds.
+                # Beside the default LSAC runs and the linear-multiplier runs of the same seeds.
                 seeds = {result["job"]["seed"] for result in members}
+                references = [("lsac", f"offpolicy_{env_id}"), ("lsac_lambda=linear", "investigate_lambda_linear")]
                 extra = {
-                    "lsac": [
+                    group: [
                         result
-                        for result in by_experiment.get(f"offpolicy_{env_id}", [])
-                        if result["job"]["group"] == "lsac" and result["job"]["seed"] in seeds
+                        for result in by_experiment.get(source, [])
+                        if result["job"]["group"] == group and result["job"]["seed"] in seeds
                     ]
+                    for group, source in references
+                    if source != experiment
                 }
             tree = zoo_tree(members, os.path.join(tmp, experiment), extra)
             # On-policy runs have many more (short, early) episodes: a wider window.
