@@ -7,6 +7,10 @@ torch.set_num_threads(1)
 
 
 @pytest.fixture(autouse=True)
-def _no_mujoco_log_in_cwd(tmp_path, monkeypatch):
-    """Run every test in its own temporary directory so that no run artefact lands in the repository."""
+def _run_in_tmp_path(tmp_path, monkeypatch):
+    """
+    Run every test in its own temporary directory so that no run artefact lands in the repository, and point
+    SB3's default log folder (``configure()`` without a folder) there instead of ``SB3-<date>`` in the system's.
+    """
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3_logs"))
