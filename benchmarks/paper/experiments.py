@@ -183,3 +183,15 @@ def lambda_linear(steps: int, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
     """
     hyperparams = (("lambda_parameterization", "'linear'"),)
     return lsac_investigation("investigate_lambda_linear", "lsac_lambda=linear", hyperparams, steps, seeds)
+
+
+def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[Job]:
+    """
+    Investigation: LSAC (defaults) on CartPoleSafe-v0 with a 5x longer budget than the CPU-scale comparison, to
+    see whether the violations keep falling as the multiplier grows.
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :return: The jobs.
+    """
+    return lsac_investigation("investigate_budget", f"lsac_{steps // 1000}k", (), steps, seeds)

@@ -45,6 +45,7 @@ from experiments import (
     ablation_safe_x,
     lambda_learning_rate,
     lambda_linear,
+    longer_budget,
     off_policy,
     on_policy,
 )
@@ -65,7 +66,7 @@ CPU_STEPS = {
     "ablation": 10_000,
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
-EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear"]
+EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -89,6 +90,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return jobs
     if name == "investigate-lambda-lr":
         return lambda_learning_rate(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or (0,))
+    if name == "investigate-budget":
+        return longer_budget(steps or 100_000, seeds or (0,))
     if name == "investigate-lambda-linear":
         return lambda_linear(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "ablation":
