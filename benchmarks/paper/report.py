@@ -199,6 +199,20 @@ def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def with_earlier_rows(table: pd.DataFrame, path: str) -> pd.DataFrame:
+    """
+    :param table: A table of this report (per run or per certificate), with an ``experiment`` column.
+    :param path: The same table written by an earlier report.
+    :return: ``table`` followed by the earlier rows of the experiments ``table`` does not have.
+    """
+    if not os.path.exists(path):
+        return table
+    earlier = pd.read_csv(path)
+    if len(table):
+        earlier = earlier[~earlier["experiment"].isin(set(table["experiment"]))]
+    return pd.concat([table, earlier], ignore_index=True)
+
+
 def plot(args: list[str]) -> None:
     """
     Run the plot command, then store the PNG with a 256-colour palette (Pillow) to keep it small.
@@ -278,6 +292,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", default="runs")
     parser.add_argument("--out", default="docs", help="folder receiving results/ and figures/")
+    parser.add_argument(
+        "--keep-earlier",
+        action="store_true",
+        help="keep the rows of experiments that have no run under --runs from the tables already in --out "
+        "(runs made earlier whose folders are gone); their figures are left as they are",
+    )
     args = parser.parse_args()
     results = load_jobs(args.runs)
     if not results:
@@ -288,10 +308,13 @@ def main() -> None:
     os.makedirs(out_figures, exist_ok=True)
 
     runs = per_run_table(results)
+    certificates = certificates_table(results)
+    if args.keep_earlier:
+        runs = with_earlier_rows(runs, os.path.join(out_results, "runs.csv"))
+        certificates = with_earlier_rows(certificates, os.path.join(out_results, "certificates.csv"))
     runs.to_csv(os.path.join(out_results, "runs.csv"), index=False, float_format="%.6g")
     summary = summary_table(runs)
     summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format="%.6g")
-    certificates = certificates_table(results)
     if len(certificates):
         certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format="%.6g")
     markdown = markdown_summary(summary)
