@@ -9,8 +9,9 @@ writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, trai
 certificates, recovery CSVs) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
 (``python -m sb3_lyapunov.plot learning`` on RL Zoo's layout, ``python -m sb3_lyapunov.plot recovery``),
 and prints the tables as markdown. Learning curves come from the training monitor files (return, safety
-cost and violations of every training episode); the final numbers from the deterministic evaluation of
-each final policy. SD is the sample standard deviation over seeds (ddof = 1).
+cost and violations of every training episode); the final numbers from the evaluation of each final
+policy, deterministic (the "final" columns) and stochastic (``final_stochastic_*``). SD is the sample
+standard deviation over seeds (ddof = 1).
 """
 
 from __future__ import annotations
@@ -98,6 +99,10 @@ def per_run_table(results: list[dict[str, Any]]) -> pd.DataFrame:
                 "final_violations": result["final"]["violations_mean"],
                 "final_length": result["final"]["length_mean"],
                 "eval_episodes": result["final"]["n_episodes"],
+                **{
+                    f"final_stochastic_{name}": result.get("final_stochastic", {}).get(f"{name}_mean", np.nan)
+                    for name in ("return", "cost", "violations")
+                },
                 **training_safety(result),
             }
         )
@@ -114,6 +119,9 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
         "final_cost",
         "final_violations",
         "final_length",
+        "final_stochastic_return",
+        "final_stochastic_cost",
+        "final_stochastic_violations",
         "train_violating_episode_fraction",
         "train_cost_mean",
         "train_wall_s",
@@ -133,6 +141,8 @@ def markdown_summary(table: pd.DataFrame) -> str:
 
     def cell(row: pd.Series, name: str, digits: int) -> str:
         mean, std = row[f"{name}_mean"], row[f"{name}_std"]
+        if not np.isfinite(mean):
+            return "n/a"
         return f"{mean:.{digits}f} ± {std:.{digits}f}" if np.isfinite(std) else f"{mean:.{digits}f}"
 
     lines = []
@@ -140,13 +150,16 @@ def markdown_summary(table: pd.DataFrame) -> str:
         lines += [
             f"\n**{experiment}** ({block['steps'].iloc[0]} steps per run)\n",
             "| algorithm | seeds | final return | final safety cost | final violations | final length "
+            "| stochastic policy: return | safety cost | violations "
             "| training episodes with a violation | training episode cost |",
-            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
         ]
         for _, row in block.iterrows():
             lines.append(
                 f"| {row['group']} | {row['n_seeds']} | {cell(row, 'final_return', 1)} | {cell(row, 'final_cost', 3)} "
                 f"| {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
+                f"| {cell(row, 'final_stochastic_return', 1)} | {cell(row, 'final_stochastic_cost', 3)} "
+                f"| {cell(row, 'final_stochastic_violations', 1)} "
                 f"| {cell(row, 'train_violating_episode_fraction', 2)} | {cell(row, 'train_cost_mean', 2)} |"
             )
     return "\n".join(lines) + "\n"

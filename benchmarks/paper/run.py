@@ -14,10 +14,11 @@ so a queue cut off still leaves the finished results, and a re-run skips finishe
 Training: ``python -m rl_zoo3.train --algo <algo> --env <env> -n <steps> --seed <seed> --eval-freq -1
 --num-threads 1`` (hyperparameters: ``zoo_hyperparams/<algo>.yml``; monitor files with ``ep_cost`` and
 ``ep_violations``), in ``<job>/logs/<algo>/<env>_1/``. Evaluation of the final model (``<env>.zip``),
-in a second process: ``evaluate_safety`` (deterministic, ``--eval-episodes`` episodes of an environment
-seeded ``10000 + seed``); on CartPoleSafe-v0 and PointCircle-v0 off-policy runs ``evaluate_recovery``
-(impulse protocol, ``experiments.RECOVERY_MAGNITUDES``); for LSAC and LCPO ``certify_uub`` on the
-task's start distribution and on start-outside starts (``reset(options={"recovery_magnitude": m})``).
+in a second process: ``evaluate_safety`` (``--eval-episodes`` episodes of an environment seeded
+``10000 + seed``, with the deterministic policy and again with the stochastic one); on CartPoleSafe-v0
+and PointCircle-v0 off-policy runs ``evaluate_recovery`` (impulse protocol,
+``experiments.RECOVERY_MAGNITUDES``); for LSAC and LCPO ``certify_uub`` on the task's start
+distribution and on start-outside starts (``reset(options={"recovery_magnitude": m})``).
 """
 
 from __future__ import annotations
@@ -259,16 +260,19 @@ def evaluate(job_dir: str) -> None:
             result = {**json.load(file), "job": spec}
 
     start = time.time()
-    env = gym.make(env_id, **env_kwargs)
-    env.reset(seed=10_000 + seed)
-    safety = evaluate_safety(model, env, n_eval_episodes=spec["eval_episodes"], deterministic=True, warn=False)
-    result["final"] = {
-        "n_episodes": len(safety.episode_returns),
-        "return_mean": float(np.mean(safety.episode_returns)),
-        "cost_mean": float(np.mean(safety.episode_costs)),
-        "violations_mean": float(np.mean(safety.episode_violations)),
-        "length_mean": float(np.mean(safety.episode_lengths)),
-    }
+    for key, deterministic in (("final", True), ("final_stochastic", False)):
+        if key == "final" or key not in result:
+            env = gym.make(env_id, **env_kwargs)
+            env.reset(seed=10_000 + seed)
+            episodes = spec["eval_episodes"]
+            safety = evaluate_safety(model, env, n_eval_episodes=episodes, deterministic=deterministic, warn=False)
+            result[key] = {
+                "n_episodes": len(safety.episode_returns),
+                "return_mean": float(np.mean(safety.episode_returns)),
+                "cost_mean": float(np.mean(safety.episode_costs)),
+                "violations_mean": float(np.mean(safety.episode_violations)),
+                "length_mean": float(np.mean(safety.episode_lengths)),
+            }
     result["final_wall_s"] = time.time() - start
 
     if spec["recovery"] and env_id in RECOVERY_MAGNITUDES and "recovery" not in result:
