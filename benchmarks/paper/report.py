@@ -20,6 +20,7 @@ import argparse
 import glob
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -130,13 +131,14 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
     table = grouped[columns].agg(["mean", "std"])
     table.columns = [f"{name}_{stat}" for name, stat in table.columns]
     table.insert(0, "n_seeds", grouped.size())
+    table.insert(1, "seeds", grouped["seed"].agg(lambda seeds: ",".join(str(seed) for seed in sorted(seeds))))
     return table.reset_index()
 
 
-def markdown_summary(table: pd.DataFrame) -> str:
+def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
     """
     :param table: The summary table.
-    :return: Markdown tables (mean +- SD), one per experiment.
+    :return: One markdown table (mean +- SD) per experiment, with a heading line.
     """
 
     def cell(row: pd.Series, name: str, digits: int) -> str:
@@ -145,38 +147,78 @@ def markdown_summary(table: pd.DataFrame) -> str:
             return "n/a"
         return f"{mean:.{digits}f} ± {std:.{digits}f}" if np.isfinite(std) else f"{mean:.{digits}f}"
 
-    lines = []
+    blocks = {}
     for experiment, block in table.groupby("experiment", sort=False):
-        lines += [
-            f"\n**{experiment}** ({block['steps'].iloc[0]} steps per run)\n",
+        lines = [
+            f"**{experiment}** ({block['steps'].iloc[0]} steps per run)\n",
             "| algorithm | seeds | final return | final safety cost | final violations | final length "
-            "| stochastic policy: return | safety cost | violations "
+            "| stochastic: return | stochastic: safety cost | stochastic: violations "
             "| training episodes with a violation | training episode cost |",
             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
         ]
         for _, row in block.iterrows():
             lines.append(
-                f"| {row['group']} | {row['n_seeds']} | {cell(row, 'final_return', 1)} | {cell(row, 'final_cost', 3)} "
-                f"| {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
+                f"| {row['group']} | {row['n_seeds']} ({row['seeds']}) | {cell(row, 'final_return', 1)} "
+                f"| {cell(row, 'final_cost', 3)} | {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
                 f"| {cell(row, 'final_stochastic_return', 1)} | {cell(row, 'final_stochastic_cost', 3)} "
                 f"| {cell(row, 'final_stochastic_violations', 1)} "
                 f"| {cell(row, 'train_violating_episode_fraction', 2)} | {cell(row, 'train_cost_mean', 2)} |"
             )
+        blocks[str(experiment)] = "\n".join(lines) + "\n"
+    return blocks
+
+
+def markdown_certificates(frame: pd.DataFrame) -> str:
+    """
+    :param frame: The certificates table.
+    :return: It as a markdown table: verdict, edge-set statistics, decrease margin with its interval, alpha1/2.
+    """
+
+    def number(value: Any) -> str:
+        return "" if value is None or not np.isfinite(value) else f"{value:.3g}"
+
+    lines = [
+        "| experiment | policy | seed | starts | verdict | edge states | episodes ending in Δ | N "
+        "| decrease margin [95 % CI] | alpha1 | alpha2 |",
+        "| --- | --- | ---: | --- | --- | ---: | ---: | ---: | --- | ---: | ---: |",
+    ]
+
+    def order(experiment: str) -> tuple[int, str]:
+        main = experiment.endswith(("_CartPoleSafe-v0", "_PointCircle-v0")) and not experiment.startswith("investigate_")
+        return (0 if main else 1 if experiment.startswith("investigate_") else 2), experiment
+
+    frame = frame.sort_values("experiment", key=lambda column: column.map(order), kind="stable")
+    for row in frame.itertuples(index=False):
+        edge_instant = str(int(row.N)) if np.isfinite(row.N) else ""
+        margin = f"{number(row.margin)} [{number(row.margin_low)}, {number(row.margin_high)}]"
+        lines.append(
+            f"| {row.experiment} | {row.group} | {row.seed} | {row.starts} | {row.verdict} | {row.n_edge_states} "
+            f"| {row.episodes_ending_in_edge} | {edge_instant} | {margin} | {number(row.alpha1)} | {number(row.alpha2)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def markdown_frame(frame: pd.DataFrame) -> str:
+def fill_doc(path: str, blocks: dict[str, str]) -> None:
     """
-    :param frame: A table.
-    :return: It as a markdown table (floats with 4 significant digits).
+    Refresh the tables of a markdown page: each ``<!-- table:NAME -->`` marker (and the table that follows it,
+    up to ``<!-- /table -->``) is replaced by the marker, the table ``NAME`` of ``blocks`` and the end marker.
+
+    :param path: The page (e.g. ``docs/results.md``).
+    :param blocks: Markdown tables by name (experiment names, and ``certificates``).
     """
+    with open(path) as file:
+        text = file.read()
 
-    def text(value: Any) -> str:
-        return f"{value:.4g}" if isinstance(value, float) else str(value)
+    def replace(match: re.Match[str]) -> str:
+        name = match.group(1)
+        if name not in blocks:
+            print(f"{path}: no table {name!r} in these runs; left as it was", flush=True)
+            return match.group(0)
+        return f"<!-- table:{name} -->\n{blocks[name]}<!-- /table -->"
 
-    lines = ["| " + " | ".join(frame.columns) + " |", "|" + " --- |" * len(frame.columns)]
-    lines += ["| " + " | ".join(text(value) for value in row) + " |" for row in frame.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
+    text = re.sub(r"<!-- table:(\S+) -->(?:\n.*?<!-- /table -->)?", replace, text, flags=re.DOTALL)
+    with open(path, "w") as file:
+        file.write(text)
 
 
 def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
@@ -311,6 +353,9 @@ def main() -> None:
         help="keep the rows of experiments that have no run under --runs from the tables already in --out "
         "(runs made earlier whose folders are gone); their figures are left as they are",
     )
+    parser.add_argument(
+        "--doc", help="markdown page whose <!-- table:NAME --> markers receive the tables (e.g. docs/results.md)"
+    )
     args = parser.parse_args()
     results = load_jobs(args.runs)
     if not results:
@@ -330,12 +375,15 @@ def main() -> None:
     summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format="%.6g")
     if len(certificates):
         certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format="%.6g")
-    markdown = markdown_summary(summary)
+    blocks = markdown_summary(summary)
     if len(certificates):
-        markdown += "\n**UUB certificates** (final policies)\n\n" + markdown_frame(certificates)
+        blocks["certificates"] = markdown_certificates(certificates)
+    markdown = "\n".join(blocks.values())
     with open(os.path.join(out_results, "tables.md"), "w") as file:
         file.write(markdown)
     print(markdown)
+    if args.doc:
+        fill_doc(args.doc, blocks)
 
     by_experiment: dict[str, list[dict[str, Any]]] = {}
     for result in results:
