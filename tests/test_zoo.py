@@ -327,7 +327,10 @@ def test_editable_install_carries_hook_files():
     names = {str(path) for path in importlib.metadata.files("sb3-lyapunov") or []}
     assert {"sb3_lyapunov_zoo_hook.pth", "sb3_lyapunov_zoo_hook.start"} <= names
     pth = next(path for path in importlib.metadata.files("sb3-lyapunov") or [] if str(path) == "sb3_lyapunov_zoo_hook.pth")
-    assert pth.read_text().strip() == "import sb3_lyapunov_zoo_hook; sb3_lyapunov_zoo_hook.install()"
+    # The installed start-up line is the repository's, and it installs the hook.
+    repository_pth = Path(__file__).resolve().parents[1] / "sb3_lyapunov_zoo_hook.pth"
+    assert pth.read_text() == repository_pth.read_text()
+    assert 'import__("sb3_lyapunov_zoo_hook").install()' in pth.read_text()
 
 
 def test_wheel_carries_hook_files_and_hyperparameters(tmp_path):

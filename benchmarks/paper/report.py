@@ -168,6 +168,24 @@ def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
     return blocks
 
 
+def markdown_runs(runs: pd.DataFrame) -> str:
+    """
+    :param runs: The per-run table.
+    :return: A markdown table of what ran: per experiment its groups, seeds, steps and training wall times.
+    """
+    lines = [
+        "| experiment | algorithms | seeds | steps per run | training wall time per run |",
+        "| --- | --- | --- | ---: | ---: |",
+    ]
+    for experiment, block in runs.groupby("experiment", sort=False):
+        groups = ", ".join(dict.fromkeys(block["group"]))
+        seeds = ",".join(str(seed) for seed in sorted(set(block["seed"])))
+        steps = ", ".join(str(step) for step in sorted(set(block["steps"])))
+        wall = block["train_wall_s"]
+        lines.append(f"| `{experiment}` | {groups} | {seeds} | {steps} | {wall.min():.0f}-{wall.max():.0f} s |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown_certificates(frame: pd.DataFrame) -> str:
     """
     :param frame: The certificates table.
@@ -375,7 +393,7 @@ def main() -> None:
     summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format="%.6g")
     if len(certificates):
         certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format="%.6g")
-    blocks = markdown_summary(summary)
+    blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
     if len(certificates):
         blocks["certificates"] = markdown_certificates(certificates)
     markdown = "\n".join(blocks.values())
