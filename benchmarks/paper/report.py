@@ -234,7 +234,9 @@ def fill_doc(path: str, blocks: dict[str, str]) -> None:
             return match.group(0)
         return f"<!-- table:{name} -->\n{blocks[name]}<!-- /table -->"
 
-    text = re.sub(r"<!-- table:(\S+) -->(?:\n.*?<!-- /table -->)?", replace, text, flags=re.DOTALL)
+    # A marker's table ends at the next end marker, and never runs into the next marker (one not filled yet).
+    block = r"<!-- table:(\S+) -->(?:\n(?:(?!<!-- table:|<!-- /table -->).)*<!-- /table -->)?"
+    text = re.sub(block, replace, text, flags=re.DOTALL)
     with open(path, "w") as file:
         file.write(text)
 
