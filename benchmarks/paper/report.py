@@ -110,6 +110,14 @@ def per_run_table(results: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def seed_list(seeds: pd.Series) -> str:
+    """
+    :param seeds: Seeds of runs.
+    :return: The distinct seeds, sorted, as ``"0,1,2"``.
+    """
+    return ",".join(str(seed) for seed in sorted(set(seeds)))
+
+
 def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
     """
     :param runs: The per-run table.
@@ -131,7 +139,7 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
     table = grouped[columns].agg(["mean", "std"])
     table.columns = [f"{name}_{stat}" for name, stat in table.columns]
     table.insert(0, "n_seeds", grouped.size())
-    table.insert(1, "seeds", grouped["seed"].agg(lambda seeds: ",".join(str(seed) for seed in sorted(seeds))))
+    table.insert(1, "seeds", grouped["seed"].agg(seed_list))
     return table.reset_index()
 
 
@@ -179,7 +187,7 @@ def markdown_runs(runs: pd.DataFrame) -> str:
     ]
     for experiment, block in runs.groupby("experiment", sort=False):
         groups = ", ".join(dict.fromkeys(block["group"]))
-        seeds = ",".join(str(seed) for seed in sorted(set(block["seed"])))
+        seeds = seed_list(block["seed"])
         steps = ", ".join(str(step) for step in sorted(set(block["steps"])))
         wall = block["train_wall_s"]
         lines.append(f"| `{experiment}` | {groups} | {seeds} | {steps} | {wall.min():.0f}-{wall.max():.0f} s |")
