@@ -27,26 +27,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.envs.cartpole import CartPoleSafeEnv
+from sb3_lyapunov.evaluation.rollout import collect_episodes
 
 CLASSES: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
-
-
-def episode(model: BaseAlgorithm, env: gym.Env, obs: np.ndarray) -> tuple[float, int, float]:
-    """
-    :param model: The policy.
-    :param env: The environment, just reset.
-    :param obs: Its first observation.
-    :return: Start x, violating steps, drift (mean x of the last 50 steps minus the start x).
-    """
-    start, violations, positions = float(obs[0]), 0, []
-    done = False
-    while not done:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        violations += int(info["violation"])
-        positions.append(float(obs[0]))
-        done = terminated or truncated
-    return start, violations, float(np.mean(positions[-50:]) - start)
 
 
 def main() -> None:
@@ -69,12 +52,12 @@ def main() -> None:
         cartpole = env.unwrapped
         assert isinstance(cartpole, CartPoleSafeEnv)
         edge_from = 0.8 * cartpole.safe_x
-        obs, _ = env.reset(seed=40_000 + spec["seed"])
-        rows = []
-        for _ in range(args.episodes):
-            rows.append(episode(model, env, obs))
-            obs, _ = env.reset()
-        starts, violations, drifts = (np.array(column) for column in zip(*rows, strict=True))
+        env.reset(seed=40_000 + spec["seed"])
+        episodes = collect_episodes(model, env, args.episodes, deterministic=True, record_observations=True, warn=False)
+        positions = [episode.observations[:, 0] for episode in episodes if episode.observations is not None]
+        starts = np.array([x[0] for x in positions])
+        drifts = np.array([np.mean(x[1:][-50:]) - x[0] for x in positions])
+        violations = np.array([episode.violations for episode in episodes])
         edge, violating = starts > edge_from, violations > 0
         first = f"{starts[violating].min():.2f}" if violating.any() else "-"
         inner_drift = f"{drifts[~edge].mean():+.2f}" if (~edge).any() else "-"

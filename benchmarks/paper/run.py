@@ -239,7 +239,6 @@ def evaluate(job_dir: str) -> None:
 
     :param job_dir: The job's folder (with ``job.json``).
     """
-    import numpy as np
     import torch as th
     from stable_baselines3 import SAC
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -267,11 +266,11 @@ def evaluate(job_dir: str) -> None:
             episodes = spec["eval_episodes"]
             safety = evaluate_safety(model, env, n_eval_episodes=episodes, deterministic=deterministic, warn=False)
             result[key] = {
-                "n_episodes": len(safety.episode_returns),
-                "return_mean": float(np.mean(safety.episode_returns)),
-                "cost_mean": float(np.mean(safety.episode_costs)),
-                "violations_mean": float(np.mean(safety.episode_violations)),
-                "length_mean": float(np.mean(safety.episode_lengths)),
+                "n_episodes": safety.n_episodes,
+                "return_mean": safety.mean_return,
+                "cost_mean": safety.mean_cost,
+                "violations_mean": safety.mean_violations,
+                "length_mean": safety.mean_length,
             }
     result["final_wall_s"] = time.time() - start
 
