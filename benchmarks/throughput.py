@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -34,7 +36,8 @@ from sb3_lyapunov.common.logging import CostLoggerCallback
 
 #: name -> (algorithm, extra constructor keywords). ``-plain``: SB3's plain update loops (``fused_update=False``);
 #: ``-ens``: the twin Q critic as one stacked ensemble; ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
-#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default).
+#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default). A name ending in
+#: ``-bf16`` runs the same algorithm under ``torch.set_float32_matmul_precision("medium")`` (see ``BF16``).
 ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "sac": (SAC, {}),
     "sac-fusedadam": (SAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
@@ -45,6 +48,26 @@ ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "ssac": (SSAC, {}),
     "ssac-plain": (SSAC, {"fused_update": False}),
 }
+ALGOS.update({f"{name}-bf16": spec for name, spec in list(ALGOS.items())})
+
+#: Suffix of the variants timed with float32 matmuls computed in bfloat16 (``"medium"`` precision: oneDNN's AMX/AVX512-BF16
+#: kernels on CPUs that have them, bf16 or TF32 on CUDA), accumulating in float32. Not the same arithmetic as float32.
+BF16 = "-bf16"
+
+
+@contextmanager
+def matmul_precision(name: str) -> Iterator[None]:
+    """
+    Within the block, float32 matmuls run at the precision a benchmark variant's name asks for.
+
+    :param name: A variant's name (``"medium"`` precision when it ends in ``-bf16``, else ``"highest"``).
+    """
+    previous = th.get_float32_matmul_precision()
+    th.set_float32_matmul_precision("medium" if name.endswith(BF16) else "highest")
+    try:
+        yield
+    finally:
+        th.set_float32_matmul_precision(previous)
 
 
 def make_env(env_id: str, velocity_limit: float) -> gym.Env:
@@ -66,9 +89,10 @@ def timed_learn(model: BaseAlgorithm, steps: int, name: str) -> float:
     :return: Environment steps per second.
     """
     callback = CostLoggerCallback() if name.startswith("sac") else None
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False, callback=callback)
-    return steps / (time.perf_counter() - start)
+    with matmul_precision(name):
+        start = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False, callback=callback)
+        return steps / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -102,7 +126,8 @@ def main() -> None:
                 **extra,
             )
             callback = CostLoggerCallback() if name.startswith("sac") else None
-            model.learn(args.learning_starts + args.warmup, callback=callback)
+            with matmul_precision(name):
+                model.learn(args.learning_starts + args.warmup, callback=callback)
             models[name] = model
         speeds: dict[str, list[float]] = {name: [] for name in args.algos}
         for _ in range(args.rounds):

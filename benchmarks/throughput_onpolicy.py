@@ -5,7 +5,9 @@ critic epochs, gradients, conjugate gradient, line search) is timed ``--repeats`
 ``--warmup`` untimed updates, the algorithms taking turns. TRPO gets the same actor (64, 32) tanh and value
 (256, 128) network, critic epochs, minibatch size, conjugate-gradient and line-search settings.
 ``--policy-step-only`` sets ``n_critic_updates=0`` to time the trust-region step alone (LCPO and CPO also fit
-a second critic, TRPO does not).
+a second critic, TRPO does not). ``--bf16`` adds a ``-bf16`` variant of each, timed with float32 matmuls computed
+in bfloat16 (``torch.set_float32_matmul_precision("medium")``). ``LCPO-plain`` is LCPO with ``fused_update=False``
+(SB3's for-loop Adam for the critics: the code before the fast path).
 
 ::
 
@@ -24,6 +26,7 @@ import gymnasium as gym
 import torch as th
 from sb3_contrib import TRPO
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from throughput import BF16, matmul_precision  # this folder's off-policy benchmark
 from torch import nn
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
@@ -54,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--batch-size", type=int, default=256, help="critic minibatch size")
     parser.add_argument("--n-critic-updates", type=int, default=10)
     parser.add_argument("--policy-step-only", action="store_true", help="n_critic_updates=0: time the trust-region step")
+    parser.add_argument("--bf16", action="store_true", help="also time every algorithm with bf16 matmuls ('-bf16')")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     th.set_num_threads(1)
@@ -72,23 +76,27 @@ def main(argv: Sequence[str] | None = None) -> None:
         "device": "cpu",
     }
     trpo_policy = {"net_arch": {"pi": [64, 32], "vf": [256, 128]}, "activation_fn": nn.Tanh}
-    models: dict[str, OnPolicyAlgorithm] = {
-        "TRPO": TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, learning_rate=1e-4, **common),
-        "LCPO": LCPO("MlpPolicy", gym.make(args.env), **common),
-        "CPO": CPO("MlpPolicy", gym.make(args.env), **common),
-    }
-    for model in models.values():
-        _prepare(model, args.batch, args.warmup)
+    models: dict[str, OnPolicyAlgorithm] = {}
+    for suffix in ("", BF16) if args.bf16 else ("",):
+        trpo = TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, learning_rate=1e-4, **common)
+        models[f"TRPO{suffix}"] = trpo
+        models[f"LCPO{suffix}"] = LCPO("MlpPolicy", gym.make(args.env), **common)
+        models[f"CPO{suffix}"] = CPO("MlpPolicy", gym.make(args.env), **common)
+    models["LCPO-plain"] = LCPO("MlpPolicy", gym.make(args.env), fused_update=False, **common)
+    for name, model in models.items():
+        with matmul_precision(name):
+            _prepare(model, args.batch, args.warmup)
     results: dict[str, list[float]] = {name: [] for name in models}
     for _ in range(args.repeats):  # interleaved, so that a change of machine load affects all alike
         for name, model in models.items():
-            results[name].append(_time_update(model))
+            with matmul_precision(name):
+                results[name].append(_time_update(model))
     base = statistics.median(results["TRPO"])
     what = "trust-region step only (n_critic_updates=0)" if args.policy_step_only else f"{n_critic} critic epochs"
     print(f"{args.env}, batch {args.batch}, {what}, median of {args.repeats} updates")
-    print(f"{'algo':<5} {'median s':>9} {'min s':>8} {'ratio':>6}")
+    print(f"{'algo':<10} {'median s':>9} {'min s':>8} {'ratio':>6}")
     for name, times in results.items():
-        print(f"{name:<5} {statistics.median(times):>9.4f} {min(times):>8.4f} {statistics.median(times) / base:>6.2f}")
+        print(f"{name:<10} {statistics.median(times):>9.4f} {min(times):>8.4f} {statistics.median(times) / base:>6.2f}")
     lcpo_logs = models["LCPO"].logger.name_to_value
     print(f"LCPO's last update: dual case {lcpo_logs.get('train/dual_case')}, edge set {lcpo_logs.get('train/edge_set_size')}")
 

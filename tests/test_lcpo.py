@@ -226,3 +226,34 @@ def test_several_environments_and_continued_learning():
     assert model._last_in_edge is not None and model._last_in_edge.shape == (2,)
     model.learn(64, reset_num_timesteps=False)  # continues without resetting the environments
     assert model.num_timesteps == 192 and model.logger.name_to_value["train/n_updates"] == 3
+
+
+@pytest.mark.parametrize("algo", ["LCPO", "CPO"])
+def test_fused_update_gives_the_same_parameters_as_the_plain_path(algo):
+    """foreach Adam for the critics (the default) is bit-identical to SB3's for-loop Adam over whole updates."""
+    cls = getattr(sb3_lyapunov, algo)
+    states, foreach = [], []
+    for fused_update in (False, True):  # built and trained one after the other: the same global RNG stream
+        model = cls("MlpPolicy", pendulum(), n_steps=128, batch_size=32, n_critic_updates=3, seed=0, fused_update=fused_update)
+        model.learn(384)
+        logs = model.logger.name_to_value
+        assert (
+            logs["train/n_updates"] == 3
+            and np.isfinite(logs["train/value_loss"])
+            and np.isfinite(logs["train/lyapunov_loss" if algo == "LCPO" else "train/cost_value_loss"])
+        )
+        states.append(model.policy.state_dict())
+        optimizers = (model.policy.optimizer, model.policy.safety_critic_optimizer)
+        foreach.append({group["foreach"] for optimizer in optimizers for group in optimizer.param_groups})
+    assert foreach == [{None}, {True}]  # None: torch's default, the for-loop Adam on CPU
+    plain, fast = states
+    initial = cls("MlpPolicy", pendulum(), seed=0).policy.state_dict()
+    for key, value in plain.items():
+        assert th.equal(fast[key], value), key
+    assert any(not th.equal(initial[key], value) for key in plain if key.startswith("safety_critic")), "the critics moved"
+
+
+def test_fused_update_leaves_a_chosen_optimizer_implementation_alone():
+    model = small(pendulum(), policy_kwargs={"optimizer_kwargs": {"foreach": False}})
+    assert model.policy.optimizer_kwargs == {"foreach": False}
+    assert all(group["foreach"] is False for group in model.policy.safety_critic_optimizer.param_groups)

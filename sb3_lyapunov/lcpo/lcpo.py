@@ -31,6 +31,7 @@ from torch.nn.utils import parameters_to_vector
 
 from sb3_lyapunov.common.cost import get_cost, reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import check_eta, in_edge_set
+from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
 from sb3_lyapunov.common.trust_region import (
@@ -121,6 +122,9 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     :param n_critic_updates: Epochs of critic updates per iteration.
     :param normalize_advantage: Whether to normalise the reward advantages.
     :param eta: Edge-set threshold: ``s`` is in Delta when its cost is ``> eta``.
+    :param fused_update: The fast critic fit (default), the same arithmetic as the plain one: ``foreach=True`` for
+        the value and safety-critic optimizers unless ``optimizer_kwargs`` choose (bit-identical to the for-loop
+        Adam). ``False``: SB3's default for-loop Adam.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder (None: no tensorboard).
     :param policy_kwargs: Keyword arguments of the policy.
@@ -157,6 +161,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         n_critic_updates: int = 10,
         normalize_advantage: bool = True,
         eta: float = 0.0,
+        fused_update: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -187,6 +192,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self.n_critic_updates = _check_positive_int("n_critic_updates", n_critic_updates, minimum=0)
         self.normalize_advantage = bool(normalize_advantage)
         self.eta = check_eta(eta)
+        self.fused_update = bool(fused_update)
         self._last_in_edge: np.ndarray | None = None
         self._episode_cost_acc: np.ndarray | None = None
         self._episode_len_acc: np.ndarray | None = None
@@ -225,6 +231,11 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         self.rollout_buffer_class = CostRolloutBuffer
         self.rollout_buffer_kwargs = self._rollout_buffer_kwargs()
+        if self.fused_update:
+            kwargs = dict(self.policy_kwargs)
+            if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
+                kwargs["optimizer_kwargs"] = {"eps": 1e-5}  # SB3's ActorCriticPolicy default, kept when we add foreach
+            self.policy_kwargs = foreach_optimizer_kwargs(kwargs)
         super()._setup_model()
         if not isinstance(self.policy, SafeActorCriticPolicy):
             raise TypeError(
@@ -389,14 +400,20 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """
         raise NotImplementedError
 
-    def _fit_critics(
-        self, samples: CostRolloutBufferSamples, actor_params: list[th.nn.Parameter]
-    ) -> tuple[list[float], list[float]]:
-        # Minibatches are drawn by indexing the whole batch's tensors (no per-minibatch conversion of every field).
+    def _fit_critics(self, samples: CostRolloutBufferSamples, actor_params: list[th.nn.Parameter]) -> tuple[float, float]:
+        """
+        ``n_critic_updates`` epochs of minibatch updates of the value network and of the safety critic.
+
+        :param samples: The whole rollout batch.
+        :param actor_params: The actor's parameters (their gradients are dropped: the trust-region step moves them).
+        :return: The mean value loss and the mean safety-critic loss (NaN without any update).
+        """
+        # Minibatches are drawn by indexing the whole batch's tensors (no per-minibatch conversion of every field);
+        # the losses stay on the device and reach the host once, after the last minibatch.
         returns, targets = samples.returns, self._safety_critic_targets(samples)
         n_samples = returns.shape[0]
-        value_losses: list[float] = []
-        safety_losses: list[float] = []
+        value_losses: list[th.Tensor] = []
+        safety_losses: list[th.Tensor] = []
         for _ in range(self.n_critic_updates):
             permutation = th.randperm(n_samples, device=returns.device)
             for start in range(0, n_samples, self.batch_size):
@@ -411,9 +428,12 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
                     param.grad = None
                 self.policy.optimizer.step()
                 self.policy.safety_critic_optimizer.step()
-                value_losses.append(value_loss.item())
-                safety_losses.append(safety_loss.item())
-        return value_losses, safety_losses
+                value_losses.append(value_loss.detach())
+                safety_losses.append(safety_loss.detach())
+        if not value_losses:
+            return math.nan, math.nan
+        value_mean, safety_mean = th.stack([th.stack(value_losses).mean(), th.stack(safety_losses).mean()]).tolist()
+        return value_mean, safety_mean
 
     def train(self) -> None:
         """Fit the critics, then take one constrained trust-region step of the policy on the collected rollout."""
@@ -426,7 +446,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
 
         samples: CostRolloutBufferSamples = next(self.rollout_buffer.get(batch_size=None))  # the whole batch
         # 1. Critics first: the constraint uses the freshly fitted safety critic (Lyapunov function).
-        value_losses, safety_losses = self._fit_critics(samples, actor_params)
+        value_loss, safety_loss = self._fit_critics(samples, actor_params)
 
         # 2. Objective, constraint and their gradients on the whole batch.
         actions = samples.actions
@@ -484,8 +504,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self.logger.record("train/line_search_success", float(result.success))
         self.logger.record("train/kl_multiplier", solution.kl_multiplier)
         self.logger.record("train/constraint_multiplier", solution.constraint_multiplier)
-        self.logger.record("train/value_loss", float(np.mean(value_losses)) if value_losses else math.nan)
-        self.logger.record(self._safety_loss_key, float(np.mean(safety_losses)) if safety_losses else math.nan)
+        self.logger.record("train/value_loss", value_loss)
+        self.logger.record(self._safety_loss_key, safety_loss)
         self.logger.record("train/explained_variance", explained_var)
         self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         for key, value in constraint.info.items():
@@ -534,6 +554,8 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param line_search_max_iter: Maximum number of line-search candidates.
     :param n_critic_updates: Epochs of critic updates per iteration.
     :param normalize_advantage: Whether to normalise the reward advantages.
+    :param fused_update: ``foreach=True`` Adam for the critics unless ``optimizer_kwargs`` choose (default; bit-identical
+        to SB3's for-loop Adam), see :class:`~sb3_lyapunov.lcpo.lcpo.SafeTrustRegionAlgorithm`.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder.
     :param policy_kwargs: Keyword arguments of the policy.
@@ -567,6 +589,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         line_search_max_iter: int = 10,
         n_critic_updates: int = 10,
         normalize_advantage: bool = True,
+        fused_update: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -602,6 +625,7 @@ class LCPO(SafeTrustRegionAlgorithm):
             n_critic_updates=n_critic_updates,
             normalize_advantage=normalize_advantage,
             eta=eta,
+            fused_update=fused_update,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,
