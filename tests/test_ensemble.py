@@ -1,6 +1,8 @@
 """Stacked critic ensembles against separate SB3 modules with the same weights."""
 
 import copy
+import os
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +13,7 @@ from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor, create_mlp
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
+from torch.distributions import Distribution
 from torch.nn import functional as F
 
 from sb3_lyapunov import LSAC, SSAC
@@ -461,3 +464,64 @@ def test_lsac_trains_on_cuda() -> None:
     )
     model.learn(200)
     assert model.critic.q_networks[0][0].weight.device.type == "cuda"
+
+
+# --- host synchronisations in the gradient steps (each one stalls a GPU) ---
+
+HOST_READS = ("__bool__", "__float__", "__int__", "item", "tolist", "numpy", "cpu")
+
+
+def count_host_reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """
+    Record every read of a tensor's value by the host, except torch.optim's reads of Adam's step counters (host
+    tensors by design unless ``capturable``). On a GPU each recorded read would be a synchronisation.
+    """
+    reads: list[str] = []
+    for name in HOST_READS:
+        original = getattr(th.Tensor, name)
+
+        def read(self, *args, _name=name, _original=original, **kwargs):
+            caller = sys._getframe(1).f_code.co_filename
+            if f"torch{os.sep}optim{os.sep}" not in caller:
+                reads.append(f"{_name} in {caller}")
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(th.Tensor, name, read)
+    return reads
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_fast_update_reads_the_host_once_per_train_call(algo: type, monkeypatch: pytest.MonkeyPatch) -> None:
+    per_call = {}
+    for fused_update in (True, False):
+        model = make_safe_sac(algo, fused_update=fused_update)
+        model.learn(400)
+        if isinstance(model, LSAC):
+            assert model.replay_buffer.edge_size >= 32, "the test needs the edge minibatch active"
+        model.set_logger(configure(None, []))
+        with monkeypatch.context() as patch:
+            reads = count_host_reads(patch)
+            counts = []
+            for gradient_steps in (1, 6):
+                reads.clear()
+                model.train(gradient_steps=gradient_steps, batch_size=32)
+                counts.append(len(reads))
+        per_call[fused_update] = counts
+    assert per_call[True] == [1, 1], "the fast path reads the logs once per train() call, whatever the gradient steps"
+    plain_one, plain_six = per_call[False]
+    assert plain_six - plain_one == 5 * 6, "SB3's path: the Gaussian actor's three argument checks, twice per step"
+    assert Distribution._validate_args is True, "the argument checks are switched back on after train()"
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_non_finite_networks_are_a_clear_error_on_both_paths(algo: type) -> None:
+    cases = ((True, FloatingPointError, "non-finite training values"), (False, ValueError, "invalid values"))
+    for fused_update, error, match in cases:  # fast path: the finite check; SB3's path: torch's argument check
+        model = make_safe_sac(algo, fused_update=fused_update)
+        model.learn(400)
+        model.set_logger(configure(None, []))
+        with th.no_grad():
+            model.actor.mu.weight.fill_(float("nan"))
+        with pytest.raises(error, match=match):
+            model.train(gradient_steps=2, batch_size=32)
+        assert Distribution._validate_args is True, "the checks come back after an error too"

@@ -23,6 +23,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update, update_learning_rate
 from torch import nn
+from torch.distributions import Distribution
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.cost import reset_costs, vec_env_name
@@ -30,7 +31,7 @@ from sb3_lyapunov.common.edge import check_eta
 from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update_foreach
 from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
-from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
+from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
 
 
 @contextmanager
@@ -93,7 +94,9 @@ class SafeSAC(CostLoggingMixin, SAC):
     :param fused_update: The fast update path (default), the same arithmetic as the plain one: Polyak updates of
         all target networks in two ``torch._foreach_*`` calls (bit-identical to SB3's ``polyak_update``),
         ``foreach=True`` for the policy's optimizers unless ``optimizer_kwargs`` choose (bit-identical to the
-        for-loop Adam), and subclass-specific savings. ``False``: SB3's plain loops.
+        for-loop Adam), no argument checks of ``torch.distributions`` in the gradient steps (host synchronisations
+        on a GPU; non-finite values still raise, once per ``train()`` call, see :meth:`_update_loop`), and
+        subclass-specific savings. ``False``: SB3's plain loops.
     """
 
     replay_buffer: CostReplayBuffer  # type: ignore[assignment]
@@ -332,6 +335,37 @@ class SafeSAC(CostLoggingMixin, SAC):
         self.critic.optimizer.step()
         return critic_loss.detach()
 
+    def _entropy_and_critic_steps(
+        self, replay: CostReplayBufferSamples, log_prob: th.Tensor, logs: dict[str, list[th.Tensor]]
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """
+        SAC's entropy-coefficient and twin-critic steps on a replay minibatch, logged into ``logs``.
+
+        :param replay: The replay minibatch.
+        :param log_prob: ``log pi(a|s)`` of the actor's actions on it, shape ``(batch, 1)``.
+        :param logs: Log key -> tensors of this ``train()`` call.
+        :return: The entropy coefficient of this step and the sample ``a' ~ pi(s')`` of the Q target (for further
+            targets at ``s'``).
+        """
+        ent_coef, ent_coef_loss = self._entropy_step(log_prob)
+        if ent_coef_loss is not None:
+            logs["train/ent_coef_loss"].append(ent_coef_loss)
+        logs["train/ent_coef"].append(ent_coef)
+        with th.no_grad():
+            next_actions, next_log_prob = self.actor.action_log_prob(replay.next_observations)
+        critic_loss = self._critic_step(
+            replay.observations,
+            replay.actions,
+            replay.next_observations,
+            replay.rewards,
+            replay.dones,
+            next_actions,
+            next_log_prob,
+            ent_coef,
+        )
+        logs["train/critic_loss"].append(critic_loss)
+        return ent_coef, next_actions
+
     def _sac_actor_loss(
         self, observations: th.Tensor, actions_pi: th.Tensor, log_prob: th.Tensor, ent_coef: th.Tensor
     ) -> th.Tensor:
@@ -377,15 +411,41 @@ class SafeSAC(CostLoggingMixin, SAC):
             for net, target in extra:
                 polyak_update(net.parameters(), target.parameters(), self.tau)
 
+    @contextmanager
+    def _update_loop(self) -> Iterator[None]:
+        """
+        The block of a ``train()`` call's gradient steps. On the fast path (``fused_update``), ``torch.distributions``
+        skip their argument checks within it: each check is a host synchronisation on a GPU (SB3's Gaussian actor
+        does three per call, six per gradient step). The checks catch non-finite actor outputs; here the finite check
+        of the losses in :meth:`_record_means`, once per ``train()`` call, catches them instead.
+        """
+        if not self.fused_update:
+            yield
+            return
+        previous = Distribution._validate_args
+        Distribution.set_default_validate_args(False)
+        try:
+            yield
+        finally:
+            Distribution.set_default_validate_args(previous)
+
     def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
         """
         Record the mean of each non-empty list of scalar tensors, with one host transfer for all of them.
 
         :param values: Log key -> tensors collected over the gradient steps.
+        :raises FloatingPointError: If a mean is NaN or infinite (the update diverged or the data holds NaN/inf).
         """
         keys = [key for key, tensors in values.items() if tensors]
         if keys:
-            means = th.stack([th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]).cpu().tolist()
+            means = th.stack([th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]).tolist()
+            bad = [f"{key}={mean}" for key, mean in zip(keys, means, strict=True) if not math.isfinite(mean)]
+            if bad:
+                raise FloatingPointError(
+                    f"{type(self).__name__}: non-finite training values after update {self._n_updates} "
+                    f"({', '.join(bad)}): the networks produced NaN/inf (diverging critic, too large learning rates) "
+                    "or the replay buffer holds NaN/inf rewards, costs or observations."
+                )
             for key, mean in zip(keys, means, strict=True):
                 self.logger.record(key, mean)
 

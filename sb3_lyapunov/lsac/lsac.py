@@ -278,60 +278,43 @@ class LSAC(SafeSAC):
         extra_targets = [(self.lyapunov, self.lyapunov_target)] if self.lyapunov_target is not None else []
         n = batch_size
 
-        for gradient_step in range(gradient_steps):
-            edge_active = self.replay_buffer.edge_size >= edge_batch_size
-            data = self.replay_buffer.sample(
-                batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
-            )
-            replay = _rows(data, slice(0, n))
-            if self.use_sde:
-                self.actor.reset_noise()
-
-            # One actor pass with gradient: pi(s) on the replay rows, pi(s') on the edge rows.
-            actor_obs = th.cat([replay.observations, data.next_observations[n:]]) if edge_active else replay.observations
-            actions_all, log_prob_all = self.actor.action_log_prob(actor_obs)
-            actions_pi, log_prob = actions_all[:n], log_prob_all[:n].reshape(-1, 1)
-
-            ent_coef, ent_coef_loss = self._entropy_step(log_prob)
-            if ent_coef_loss is not None:
-                logs["train/ent_coef_loss"].append(ent_coef_loss)
-            logs["train/ent_coef"].append(ent_coef)
-
-            # The sample at s' serves the Q target and the Lyapunov target.
-            with th.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(replay.next_observations)
-            logs["train/critic_loss"].append(
-                self._critic_step(
-                    replay.observations,
-                    replay.actions,
-                    replay.next_observations,
-                    replay.rewards,
-                    replay.dones,
-                    next_actions,
-                    next_log_prob,
-                    ent_coef,
+        with self._update_loop():
+            for gradient_step in range(gradient_steps):
+                edge_active = self.replay_buffer.edge_size >= edge_batch_size
+                data = self.replay_buffer.sample(
+                    batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
                 )
-            )
+                replay = _rows(data, slice(0, n))
+                if self.use_sde:
+                    self.actor.reset_noise()
 
-            lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
-            lyapunov_loss = 0.5 * F.mse_loss(self.lyapunov(replay.observations, replay.actions), lyapunov_target)
-            self.lyapunov.optimizer.zero_grad()
-            lyapunov_loss.backward()
-            self.lyapunov.optimizer.step()
-            logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
+                # One actor pass with gradient: pi(s) on the replay rows, pi(s') on the edge rows.
+                actor_obs = th.cat([replay.observations, data.next_observations[n:]]) if edge_active else replay.observations
+                actions_all, log_prob_all = self.actor.action_log_prob(actor_obs)
+                actions_pi, log_prob = actions_all[:n], log_prob_all[:n].reshape(-1, 1)
 
-            actor_loss = self._sac_actor_loss(replay.observations, actions_pi, log_prob, ent_coef)
-            if edge_active:
-                delta = self.lyapunov_delta(_rows(data, slice(n, None)), actions_all[n:])
-                actor_loss = actor_loss + self.lagrange.value * delta
-                logs["train/lyapunov_delta"].append(delta.detach())
-            self._actor_step(actor_loss)
-            logs["train/actor_loss"].append(actor_loss.detach())
-            if edge_active:
-                self.lagrange.step(delta)
-            logs["train/lambda"].append(self.lagrange.value)
+                # The sample at s' serves the Q target and the Lyapunov target.
+                ent_coef, next_actions = self._entropy_and_critic_steps(replay, log_prob, logs)
 
-            self._update_targets(gradient_step, extra_targets)  # type: ignore[arg-type]
+                lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
+                lyapunov_loss = 0.5 * F.mse_loss(self.lyapunov(replay.observations, replay.actions), lyapunov_target)
+                self.lyapunov.optimizer.zero_grad()
+                lyapunov_loss.backward()
+                self.lyapunov.optimizer.step()
+                logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
+
+                actor_loss = self._sac_actor_loss(replay.observations, actions_pi, log_prob, ent_coef)
+                if edge_active:
+                    delta = self.lyapunov_delta(_rows(data, slice(n, None)), actions_all[n:])
+                    actor_loss = actor_loss + self.lagrange.value * delta
+                    logs["train/lyapunov_delta"].append(delta.detach())
+                self._actor_step(actor_loss)
+                logs["train/actor_loss"].append(actor_loss.detach())
+                if edge_active:
+                    self.lagrange.step(delta)
+                logs["train/lambda"].append(self.lagrange.value)
+
+                self._update_targets(gradient_step, extra_targets)  # type: ignore[arg-type]
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

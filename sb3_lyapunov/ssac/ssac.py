@@ -193,52 +193,35 @@ class SSAC(SafeSAC):
         """
         self._start_train([self.cost_critic.optimizer])
         logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        for gradient_step in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            if self.use_sde:
-                self.actor.reset_noise()
-            actions_pi, log_prob = self.actor.action_log_prob(data.observations)
-            log_prob = log_prob.reshape(-1, 1)
+        with self._update_loop():
+            for gradient_step in range(gradient_steps):
+                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                if self.use_sde:
+                    self.actor.reset_noise()
+                actions_pi, log_prob = self.actor.action_log_prob(data.observations)
+                log_prob = log_prob.reshape(-1, 1)
 
-            ent_coef, ent_coef_loss = self._entropy_step(log_prob)
-            if ent_coef_loss is not None:
-                logs["train/ent_coef_loss"].append(ent_coef_loss)
-            logs["train/ent_coef"].append(ent_coef)
+                ent_coef, next_actions = self._entropy_and_critic_steps(data, log_prob, logs)
 
-            with th.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
-            logs["train/critic_loss"].append(
-                self._critic_step(
-                    data.observations,
-                    data.actions,
-                    data.next_observations,
-                    data.rewards,
-                    data.dones,
-                    next_actions,
-                    next_log_prob,
-                    ent_coef,
-                )
-            )
+                cost_target = self.cost_targets(data.costs, data.dones, data.next_observations, next_actions)
+                cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(data.observations, data.actions)[0], cost_target)
+                self.cost_critic.optimizer.zero_grad()
+                cost_critic_loss.backward()
+                self.cost_critic.optimizer.step()
+                logs["train/cost_critic_loss"].append(cost_critic_loss.detach())
 
-            cost_target = self.cost_targets(data.costs, data.dones, data.next_observations, next_actions)
-            cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(data.observations, data.actions)[0], cost_target)
-            self.cost_critic.optimizer.zero_grad()
-            cost_critic_loss.backward()
-            self.cost_critic.optimizer.step()
-            logs["train/cost_critic_loss"].append(cost_critic_loss.detach())
+                with frozen(self.cost_critic.parameters()):
+                    cost_value = self.cost_critic(data.observations, actions_pi)[0].mean()
+                actor_loss = self._sac_actor_loss(data.observations, actions_pi, log_prob, ent_coef)
+                actor_loss = actor_loss + self.lagrange.value * cost_value
+                self._actor_step(actor_loss)
+                logs["train/actor_loss"].append(actor_loss.detach())
+                logs["train/cost_value"].append(cost_value.detach())
 
-            with frozen(self.cost_critic.parameters()):
-                cost_value = self.cost_critic(data.observations, actions_pi)[0].mean()
-            actor_loss = self._sac_actor_loss(data.observations, actions_pi, log_prob, ent_coef)
-            actor_loss = actor_loss + self.lagrange.value * cost_value
-            self._actor_step(actor_loss)
-            logs["train/actor_loss"].append(actor_loss.detach())
-            logs["train/cost_value"].append(cost_value.detach())
+                self.lagrange.step(cost_value - self.cost_limit)
+                logs["train/lambda"].append(self.lagrange.value)
 
-            self.lagrange.step(cost_value - self.cost_limit)
-            logs["train/lambda"].append(self.lagrange.value)
-
-            self._update_targets(gradient_step, [(self.cost_critic, self.cost_critic_target)])
+                self._update_targets(gradient_step, [(self.cost_critic, self.cost_critic_target)])
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
