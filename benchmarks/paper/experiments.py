@@ -185,6 +185,51 @@ def lambda_linear(steps: int, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
     return lsac_investigation("investigate_lambda_linear", "lsac_lambda=linear", hyperparams, steps, seeds)
 
 
+def lyapunov_output(steps: int, seeds: tuple[int, ...] = SEEDS, outputs: tuple[str, ...] = ("softplus", "relu")) -> list[Job]:
+    """
+    Investigation: LSAC with the other non-negative outputs of the Lyapunov critic (the default is ``"square"``), to
+    see whether the divergence of the ``"square"`` critic on CartPoleSafe-v0 seed 1 belongs to that output.
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param outputs: The ``lyapunov_output`` values.
+    :return: The jobs, output-major.
+    """
+    jobs: list[Job] = []
+    for output in outputs:
+        group = f"lsac_output={output}"
+        jobs += lsac_investigation("investigate_lyapunov_output", group, (("lyapunov_output", repr(output)),), steps, seeds)
+    return jobs
+
+
+def lyapunov_output_point_circle(steps: int, seeds: tuple[int, ...] = SEEDS, output: str = "softplus") -> list[Job]:
+    """
+    Investigation: LSAC with another Lyapunov output on PointCircle-v0, evaluated as the main runs (the check of
+    :func:`lyapunov_output` on the second task).
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param output: The ``lyapunov_output`` value.
+    :return: The jobs.
+    """
+    group, hyperparams = f"lsac_output={output}", (("lyapunov_output", repr(output)),)
+    env_id = "PointCircle-v0"
+    return [
+        Job(
+            "investigate_lyapunov_output_pc",
+            group,
+            "lsac",
+            env_id,
+            seed,
+            steps,
+            hyperparams=hyperparams,
+            recovery=True,
+            certificate=True,
+        )
+        for seed in seeds
+    ]
+
+
 def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[Job]:
     """
     Investigation: LSAC (defaults) on CartPoleSafe-v0 with a 5x longer budget than the CPU-scale comparison, to

@@ -47,6 +47,8 @@ from experiments import (
     lambda_learning_rate,
     lambda_linear,
     longer_budget,
+    lyapunov_output,
+    lyapunov_output_point_circle,
     off_policy,
     on_policy,
 )
@@ -68,6 +70,7 @@ CPU_STEPS = {
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
+EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -95,6 +98,10 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return longer_budget(steps or 100_000, seeds or (0,))
     if name == "investigate-lambda-linear":
         return lambda_linear(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
+    if name == "investigate-lyapunov-output":
+        return lyapunov_output(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
+    if name == "investigate-lyapunov-output-pc":
+        return lyapunov_output_point_circle(steps or CPU_STEPS[("off", "PointCircle-v0")], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
