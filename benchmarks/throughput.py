@@ -36,7 +36,8 @@ from sb3_lyapunov.common.logging import CostLoggerCallback
 
 #: name -> (algorithm, extra constructor keywords). ``-plain``: SB3's plain update loops (``fused_update=False``);
 #: ``-ens``: the twin Q critic as one stacked ensemble; ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
-#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default). A name ending in
+#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default); ``lsac-softplus``: the
+#: one-unit softplus Lyapunov output instead of the 256-wide sum of squares (one 256 x 256 product less). A name ending in
 #: ``-bf16`` runs the same algorithm under ``torch.set_float32_matmul_precision("medium")`` (see ``BF16``).
 ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "sac": (SAC, {}),
@@ -45,6 +46,7 @@ ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "lsac-plain": (LSAC, {"fused_update": False}),
     "lsac-ens": (LSAC, {"policy_kwargs": {"critic_ensemble": True}}),
     "lsac-fusedadam": (LSAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
+    "lsac-softplus": (LSAC, {"lyapunov_output": "softplus"}),
     "ssac": (SSAC, {}),
     "ssac-plain": (SSAC, {"fused_update": False}),
 }
