@@ -50,11 +50,10 @@ ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "ssac": (SSAC, {}),
     "ssac-plain": (SSAC, {"fused_update": False}),
 }
-ALGOS.update({f"{name}-bf16": spec for name, spec in list(ALGOS.items())})
-
 #: Suffix of the variants timed with float32 matmuls computed in bfloat16 (``"medium"`` precision: oneDNN's AMX/AVX512-BF16
 #: kernels on CPUs that have them, bf16 or TF32 on CUDA), accumulating in float32. Not the same arithmetic as float32.
 BF16 = "-bf16"
+ALGOS.update({f"{name}{BF16}": spec for name, spec in list(ALGOS.items())})
 
 
 @contextmanager
