@@ -74,12 +74,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         "line_search_max_iter": 10,
         "seed": args.seed,
         "device": "cpu",
+        "learning_rate": 1e-4,
     }
     trpo_policy = {"net_arch": {"pi": [64, 32], "vf": [256, 128]}, "activation_fn": nn.Tanh}
     models: dict[str, OnPolicyAlgorithm] = {}
     for suffix in ("", BF16) if args.bf16 else ("",):
-        trpo = TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, learning_rate=1e-4, **common)
-        models[f"TRPO{suffix}"] = trpo
+        models[f"TRPO{suffix}"] = TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, **common)
         models[f"LCPO{suffix}"] = LCPO("MlpPolicy", gym.make(args.env), **common)
         models[f"CPO{suffix}"] = CPO("MlpPolicy", gym.make(args.env), **common)
     models["LCPO-plain"] = LCPO("MlpPolicy", gym.make(args.env), fused_update=False, **common)

@@ -138,19 +138,24 @@ def ablation_safe_x(
 
 
 def lsac_investigation(
-    experiment: str, group: str, hyperparams: tuple[tuple[str, str], ...], steps: int, seeds: tuple[int, ...]
+    experiment: str,
+    group: str,
+    hyperparams: tuple[tuple[str, str], ...],
+    steps: int,
+    seeds: tuple[int, ...],
+    env_id: str = "CartPoleSafe-v0",
 ) -> list[Job]:
     """
-    An investigation run: LSAC on CartPoleSafe-v0 with hyperparameter overrides, evaluated as the main runs.
+    An investigation run: LSAC with hyperparameter overrides, evaluated as the main runs.
 
     :param experiment: Experiment name.
     :param group: Curve label.
     :param hyperparams: Overrides (``-params`` of the zoo, values as Python source).
     :param steps: Training steps per run.
     :param seeds: Seeds.
+    :param env_id: The task.
     :return: The jobs.
     """
-    env_id = "CartPoleSafe-v0"
     return [
         Job(experiment, group, "lsac", env_id, seed, steps, hyperparams=hyperparams, recovery=True, certificate=True)
         for seed in seeds
@@ -212,22 +217,9 @@ def lyapunov_output_point_circle(steps: int, seeds: tuple[int, ...] = SEEDS, out
     :param output: The ``lyapunov_output`` value.
     :return: The jobs.
     """
-    group, hyperparams = f"lsac_output={output}", (("lyapunov_output", repr(output)),)
-    env_id = "PointCircle-v0"
-    return [
-        Job(
-            "investigate_lyapunov_output_pc",
-            group,
-            "lsac",
-            env_id,
-            seed,
-            steps,
-            hyperparams=hyperparams,
-            recovery=True,
-            certificate=True,
-        )
-        for seed in seeds
-    ]
+    hyperparams = (("lyapunov_output", repr(output)),)
+    group = f"lsac_output={output}"
+    return lsac_investigation("investigate_lyapunov_output_pc", group, hyperparams, steps, seeds, env_id="PointCircle-v0")
 
 
 def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[Job]:
