@@ -8,9 +8,9 @@ from torch import nn
 
 from sb3_lyapunov import CPO
 from sb3_lyapunov.common.cost import CostInfoWrapper
+from sb3_lyapunov.common.safe_trust_region import SafeTrustRegionAlgorithm
 from sb3_lyapunov.common.trust_region import DualCase
 from sb3_lyapunov.cpo.policies import CPOPolicy
-from sb3_lyapunov.lcpo import SafeTrustRegionAlgorithm
 
 
 def pendulum():

@@ -1,6 +1,6 @@
 """CPO: Constrained Policy Optimization (Achiam et al., 2017), the paper's on-policy baseline.
 
-The trust-region core is LCPO's (:class:`~sb3_lyapunov.lcpo.lcpo.SafeTrustRegionAlgorithm`); only the constraint
+The trust-region core is LCPO's (:class:`~sb3_lyapunov.common.safe_trust_region.SafeTrustRegionAlgorithm`); only the constraint
 differs: the expected episode cost ``J_C(pi) <= d`` instead of the Lyapunov decrease condition.
 """
 
@@ -14,10 +14,10 @@ import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
+from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
+from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm, _check_unit_interval
 from sb3_lyapunov.cpo.policies import CPOPolicy
-from sb3_lyapunov.lcpo.lcpo import Constraint, SafeTrustRegionAlgorithm, _check_unit_interval
-from sb3_lyapunov.lcpo.policies import SafeActorCriticPolicy
 
 SelfCPO = TypeVar("SelfCPO", bound="CPO")
 
@@ -56,7 +56,7 @@ class CPO(SafeTrustRegionAlgorithm):
     :param normalize_advantage: Whether to normalise the reward advantages.
     :param eta: Edge-set threshold (only for the edge flags stored in the buffer; CPO does not use them).
     :param fused_update: ``foreach=True`` Adam for the critics unless ``optimizer_kwargs`` choose (default; bit-identical
-        to SB3's for-loop Adam), see :class:`~sb3_lyapunov.lcpo.lcpo.SafeTrustRegionAlgorithm`.
+        to SB3's for-loop Adam), see :class:`~sb3_lyapunov.common.safe_trust_region.SafeTrustRegionAlgorithm`.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder.
     :param policy_kwargs: Keyword arguments of the policy.

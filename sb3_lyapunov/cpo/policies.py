@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sb3_lyapunov.lcpo.policies import SafeActorCriticPolicy
+from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 
 
 class CPOPolicy(SafeActorCriticPolicy):
