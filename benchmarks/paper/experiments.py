@@ -232,3 +232,34 @@ def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[J
     :return: The jobs.
     """
     return lsac_investigation("investigate_budget", f"lsac_{steps // 1000}k", (), steps, seeds)
+
+
+#: LSAC variants screened for issue #13 (a feasible, stable Lyapunov constraint): curve label -> ``-params`` overrides.
+#: ``docs/results.md`` ("Screening LSAC variants") says what each one is and what it gave.
+LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "lsac": (),
+    "lsac_lambda_init=80": (("lambda_init", "80.0"),),
+}
+
+#: Screening budgets (steps per run): the CPU-scale budgets of section (a).
+SCREEN_STEPS = {"CartPoleSafe-v0": 20_000, "PointCircle-v0": 10_000}
+
+
+def lsac_screen(env_id: str, steps: int, seeds: tuple[int, ...], groups: tuple[str, ...] | None = None) -> list[Job]:
+    """
+    Screening of LSAC variants (``LSAC_VARIANTS``) on one task: final evaluation only (no recovery, no certificate),
+    so that a variant costs no more than its training.
+
+    :param env_id: The task.
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :param groups: Only these variants (default: all).
+    :return: The jobs, seed-major.
+    """
+    short = {"CartPoleSafe-v0": "cartpole", "PointCircle-v0": "pointcircle"}[env_id]
+    names = groups or tuple(LSAC_VARIANTS)
+    return [
+        Job(f"screen_lsac_{short}", name, "lsac", env_id, seed, steps, hyperparams=LSAC_VARIANTS[name])
+        for seed in seeds
+        for name in names
+    ]

@@ -40,6 +40,7 @@ from experiments import (
     CERT_START_OUTSIDE,
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
+    SCREEN_STEPS,
     SEEDS,
     START_OUTSIDE_MAGNITUDES,
     Job,
@@ -47,6 +48,7 @@ from experiments import (
     lambda_learning_rate,
     lambda_linear,
     longer_budget,
+    lsac_screen,
     lyapunov_output,
     lyapunov_output_point_circle,
     off_policy,
@@ -71,6 +73,7 @@ CPU_STEPS = {
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
+EXPERIMENTS += ["screen-lsac-cartpole", "screen-lsac-pointcircle"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -102,6 +105,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return lyapunov_output(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "investigate-lyapunov-output-pc":
         return lyapunov_output_point_circle(steps or CPU_STEPS[("off", "PointCircle-v0")], seeds or SEEDS)
+    if name.startswith("screen-lsac-"):
+        env_id = ENVS[name.removeprefix("screen-lsac-")]
+        return lsac_screen(env_id, steps or SCREEN_STEPS[env_id], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
