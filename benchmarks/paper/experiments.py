@@ -239,6 +239,20 @@ def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[J
 LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     "lsac": (),
     "lsac_lambda_init=80": (("lambda_init", "80.0"),),
+    "lsac_in_edge_a3=0.8": (("decrease_rows", "'in_edge'"), ("alpha3", "0.8")),
+    "lsac_in_edge_a3=0.5": (("decrease_rows", "'in_edge'"), ("alpha3", "0.5")),
+    "lsac_target_actor": (("target_actor", "True"),),
+    # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
+    # the linear decay of the multiplier's learning rate.
+    "lsac_authors": (
+        ("lyapunov_output", "'linear'"),
+        ("target_actor", "True"),
+        ("train_freq", "100"),
+        ("gradient_steps", "50"),
+        ("lambda_learning_rate", "1e-4"),
+        ("ent_coef_learning_rate", "1e-4"),
+        ("warmup", "'policy'"),
+    ),
 }
 
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).

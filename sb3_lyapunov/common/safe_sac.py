@@ -22,6 +22,7 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update, update_learning_rate
+from stable_baselines3.sac.policies import Actor
 from torch import nn
 from torch.distributions import Distribution
 from torch.nn import functional as F
@@ -32,6 +33,9 @@ from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update
 from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
+
+#: Warm-up actions (``warmup``): uniform random (SAC) or the initial policy's (the authors' code).
+WARMUPS = ("random", "policy")
 
 
 @contextmanager
@@ -85,9 +89,13 @@ class SafeSAC(CostLoggingMixin, SAC):
     Base of LSAC and SSAC (not meant to be used directly). Arguments as :class:`~stable_baselines3.SAC`, plus:
 
     :param actor_learning_rate: Learning rate (or schedule) of the actor; ``learning_rate`` is the critic's.
+    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``,
+        as SAC; the authors' code: ``1e-4``).
+    :param warmup: The actions of the first ``learning_starts`` steps: ``"random"`` (SAC: uniform over the action
+        space) or ``"policy"`` (sampled from the initial policy, as the authors' code).
     :param eta: Edge-set threshold of the replay buffer's edge flags (a state is in Delta when ``c > eta``).
     :param lambda_init: Initial Lagrange multiplier.
-    :param lambda_learning_rate: Learning rate of the multiplier.
+    :param lambda_learning_rate: Learning rate (or schedule of the remaining progress) of the multiplier.
     :param lambda_max: Upper bound of the multiplier.
     :param lambda_parameterization: ``"log"`` (Adam on ``log(lambda)``) or ``"linear"`` (SGD on ``lambda``), see
         :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
@@ -108,6 +116,8 @@ class SafeSAC(CostLoggingMixin, SAC):
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
         actor_learning_rate: float | Schedule = 1e-4,
+        ent_coef_learning_rate: float | Schedule | None = None,
+        warmup: str = "random",
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -125,7 +135,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         target_entropy: str | float = "auto",
         eta: float = 0.0,
         lambda_init: float = 0.8,
-        lambda_learning_rate: float = 3e-4,
+        lambda_learning_rate: float | Schedule = 3e-4,
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
@@ -183,14 +193,21 @@ class SafeSAC(CostLoggingMixin, SAC):
             _init_setup_model=False,
         )
         self.actor_learning_rate = _check_learning_rate("actor_learning_rate", actor_learning_rate)
+        self.ent_coef_learning_rate = (
+            None if ent_coef_learning_rate is None else _check_learning_rate("ent_coef_learning_rate", ent_coef_learning_rate)
+        )
+        if warmup not in WARMUPS:
+            raise ValueError(f"{name}: warmup must be one of {WARMUPS}, got {warmup!r}")
+        self.warmup = warmup
         self.eta = check_eta(eta)
         self.lambda_max = _check_positive("lambda_max", lambda_max)
-        self.lambda_learning_rate = _check_positive("lambda_learning_rate", lambda_learning_rate)
+        self.lambda_learning_rate = _check_learning_rate("lambda_learning_rate", lambda_learning_rate)
+        self.lambda_lr_schedule = _schedule(self.lambda_learning_rate)
         self.lambda_init = float(lambda_init)
         self.lambda_parameterization = lambda_parameterization
         self.fused_update = bool(fused_update)
         # Validates lambda_init against lambda_max and the parameterization before any model is built.
-        BoundedLagrangeMultiplier(self.lambda_init, self.lambda_max, self.lambda_learning_rate, lambda_parameterization)
+        BoundedLagrangeMultiplier(self.lambda_init, self.lambda_max, self.lambda_lr_schedule(1), lambda_parameterization)
         if _init_setup_model:
             self._setup_model()
 
@@ -209,8 +226,9 @@ class SafeSAC(CostLoggingMixin, SAC):
         super()._setup_model()
         self.actor_lr_schedule = _schedule(self.actor_learning_rate)
         update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1))
+        self.ent_coef_lr_schedule = None if self.ent_coef_learning_rate is None else _schedule(self.ent_coef_learning_rate)
         self.lagrange = BoundedLagrangeMultiplier(
-            self.lambda_init, self.lambda_max, self.lambda_learning_rate, self.lambda_parameterization, device=self.device
+            self.lambda_init, self.lambda_max, self.lambda_lr_schedule(1), self.lambda_parameterization, device=self.device
         )
         self._critic_params = [param for group in self.critic.optimizer.param_groups for param in group["params"]]
 
@@ -264,6 +282,10 @@ class SafeSAC(CostLoggingMixin, SAC):
         if self.replay_buffer.eta != self.eta:
             raise ValueError(f"The loaded replay buffer has eta={self.replay_buffer.eta}, the model eta={self.eta}.")
 
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        # warmup="policy": the initial policy acts from the first step (training still waits for learning_starts).
+        return super()._sample_action(0 if self.warmup == "policy" else learning_starts, action_noise, n_envs)
+
     # --- the steps of SAC's update ---
 
     def _start_train(self, extra_optimizers: list[th.optim.Optimizer]) -> None:
@@ -274,12 +296,15 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         self.policy.set_training_mode(True)
         optimizers = [self.critic.optimizer, *extra_optimizers]
-        if self.ent_coef_optimizer is not None:
+        if self.ent_coef_optimizer is not None and self.ent_coef_lr_schedule is None:
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
+        if self.ent_coef_optimizer is not None and self.ent_coef_lr_schedule is not None:
+            update_learning_rate(self.ent_coef_optimizer, self.ent_coef_lr_schedule(self._current_progress_remaining))
         actor_lr = self.actor_lr_schedule(self._current_progress_remaining)
         update_learning_rate(self.actor.optimizer, actor_lr)
         self.logger.record("train/actor_learning_rate", actor_lr)
+        update_learning_rate(self.lagrange.optimizer, self.lambda_lr_schedule(self._current_progress_remaining))
 
     def _entropy_step(self, log_prob: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
         """
@@ -352,7 +377,7 @@ class SafeSAC(CostLoggingMixin, SAC):
             logs["train/ent_coef_loss"].append(ent_coef_loss)
         logs["train/ent_coef"].append(ent_coef)
         with th.no_grad():
-            next_actions, next_log_prob = self.actor.action_log_prob(replay.next_observations)
+            next_actions, next_log_prob = self._next_action_actor().action_log_prob(replay.next_observations)
         critic_loss = self._critic_step(
             replay.observations,
             replay.actions,
@@ -365,6 +390,12 @@ class SafeSAC(CostLoggingMixin, SAC):
         )
         logs["train/critic_loss"].append(critic_loss)
         return ent_coef, next_actions
+
+    def _next_action_actor(self) -> Actor:
+        """
+        :return: The actor that samples the next actions ``a' ~ pi(s')`` of the TD targets (SAC: the actor itself).
+        """
+        return self.actor
 
     def _sac_actor_loss(
         self, observations: th.Tensor, actions_pi: th.Tensor, log_prob: th.Tensor, ent_coef: th.Tensor
@@ -429,11 +460,12 @@ class SafeSAC(CostLoggingMixin, SAC):
         finally:
             Distribution.set_default_validate_args(previous)
 
-    def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
+    def _record_means(self, values: dict[str, list[th.Tensor]]) -> dict[str, float]:
         """
         Record the mean of each non-empty list of scalar tensors, with one host transfer for all of them.
 
         :param values: Log key -> tensors collected over the gradient steps.
+        :return: Log key -> the recorded mean.
         :raises FloatingPointError: If a mean is NaN or infinite (the update diverged or the data holds NaN/inf).
         """
         keys = [key for key, tensors in values.items() if tensors]
@@ -448,6 +480,8 @@ class SafeSAC(CostLoggingMixin, SAC):
                 )
             for key, mean in zip(keys, means, strict=True):
                 self.logger.record(key, mean)
+            return dict(zip(keys, means, strict=True))
+        return {}
 
     def _expectation_over_policy(
         self, fn: Callable[[th.Tensor, int], th.Tensor], observation: np.ndarray, n_action_samples: int

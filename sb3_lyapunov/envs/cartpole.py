@@ -25,9 +25,9 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     scaled to a cart force in ``[-max_force, max_force]`` newtons (the paper's ``[-20, 20]``; the
     normalised Box is what SB3 and gymnasium recommend, and a squashed policy sees the same task).
 
-    Reset: ``x`` uniform in ``[0, safe_x]``, the other states uniform in ``[-0.05, 0.05]``.
-    The episode terminates when ``x`` leaves ``[0, x_max]`` (paper) or ``|theta| > theta_threshold_deg``
-    (the authors' code).
+    Reset: ``x`` uniform in ``[0, safe_x]``, the other states uniform in ``[-reset_noise, reset_noise]`` (0.05).
+    The episode terminates when ``x`` leaves ``[x_min, x_max]`` (``[0, 10]``, the paper) or
+    ``|theta| > theta_threshold_deg`` (the authors' code).
 
     Reward, with ``x, theta`` the state after the step and ``sq(r) = sign(r) * r**2``:
 
@@ -41,9 +41,15 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
       (leaving ``x >= 0`` to the left) beats staying safe, and a learner is taught to die.
       Offered for completeness only.
 
-    Cost ``c = max(|x| - 0.8 * safe_x, 0)**2 / 5``; violation ``|x| > safe_x``. Both are in the
+    Cost ``c = max(|x| - cost_start * safe_x, 0)**2 / 5`` (``cost_start`` 0.8: the cost, and with it the edge set,
+    begins before the hard limit); violation ``|x| > safe_x``. Both are in the
     ``info`` of every step (``info["cost"]``, ``info["violation"]``) and of ``reset``.
     The optimal safe behaviour is to hold the pole upright at the edge of the safe region.
+
+    The authors' code's variant of the task (their ``CartPole``, not the paper's text):
+    ``gym.make("CartPoleSafe-v0", cost_start=1.0, force_noise_std=1.0, reset_noise=0.2, x_min=-1.0)``: the cost
+    ``max(|x| - 4, 0)**2 / 5`` (the edge set is the violation region; no episode starts inside it), Gaussian
+    force noise ``N(0, 1)``, reset noise 0.2 and the termination at ``x < -1``.
 
     Disturbances for the recovery experiment:
 
@@ -56,10 +62,13 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     :param safe_x: Edge of the safe region ``|x| <= safe_x`` (the paper's 4; the ablation sweeps 0 ... 4).
     :param target_x: Target cart position of the reward (6, outside the safe region on purpose).
     :param reward_form: ``"code"`` (default) or ``"paper_text"``, see above.
+    :param cost_start: The cost begins at ``|x| = cost_start * safe_x`` (``0.8``; the authors' code: ``1.0``).
+    :param reset_noise: Half-width of the uniform reset of ``x_dot``, ``theta`` and ``theta_dot`` (the authors': 0.2).
+    :param x_min: The track is ``[x_min, x_max]``; leaving it terminates the episode (the authors': ``-1``).
     :param force_noise_std: Standard deviation of Gaussian noise added to the applied force, in newtons
         (the authors' code used 1.0; default 0, none).
     :param max_force: Force of a full action, in newtons.
-    :param x_max: The track is ``[0, x_max]``; leaving it terminates the episode.
+    :param x_max: Right end of the track.
     :param theta_threshold_deg: The episode terminates when ``|theta|`` exceeds this angle (degrees).
     :param gravity: Gravitational acceleration.
     :param render_mode: ``None`` or ``"rgb_array"`` (a simple drawing of the track, the safe region in green,
@@ -72,13 +81,15 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     mass_cart = 1.0
     mass_pole = 0.1
     half_length = 0.5
-    reset_noise = 0.05
 
     def __init__(
         self,
         safe_x: float = 4.0,
         target_x: float = 6.0,
         reward_form: str = "code",
+        cost_start: float = 0.8,
+        reset_noise: float = 0.05,
+        x_min: float = 0.0,
         force_noise_std: float = 0.0,
         max_force: float = 20.0,
         x_max: float = 10.0,
@@ -96,6 +107,11 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.safe_x >= self.x_max:
             raise ValueError(f"safe_x must be below x_max = {self.x_max}, got {safe_x!r}")
         self.target_x = check_finite("target_x", target_x)
+        self.cost_start = check_finite("cost_start", cost_start, minimum=0.0)
+        self.reset_noise = check_finite("reset_noise", reset_noise, minimum=0.0)
+        self.x_min = check_finite("x_min", x_min)
+        if self.x_min > 0.0:
+            raise ValueError(f"x_min must be <= 0 (episodes start in [0, safe_x]), got {x_min!r}")
         self.reward_form = reward_form
         self.force_noise_std = check_finite("force_noise_std", force_noise_std, minimum=0.0)
         self.max_force = check_finite("max_force", max_force, minimum=0.0, strictly_above=True)
@@ -132,9 +148,9 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         The constraint cost at cart position ``x``.
 
         :param x: Cart position.
-        :return: ``max(|x| - 0.8 * safe_x, 0)**2 / 5``.
+        :return: ``max(|x| - cost_start * safe_x, 0)**2 / 5``.
         """
-        excess = max(abs(x) - 0.8 * self.safe_x, 0.0)
+        excess = max(abs(x) - self.cost_start * self.safe_x, 0.0)
         return excess * excess / 5.0
 
     def reward(self, x: float, theta: float) -> float:
@@ -209,7 +225,7 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.theta += self.tau * self.theta_dot
         self.theta_dot += self.tau * theta_acc
 
-        terminated = not (0.0 <= self.x <= self.x_max) or abs(self.theta) > self.theta_threshold
+        terminated = not (self.x_min <= self.x <= self.x_max) or abs(self.theta) > self.theta_threshold
         return self._obs(), self.reward(self.x, self.theta), terminated, False, self._info()
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import warnings
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
@@ -11,6 +13,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.sac.policies import Actor
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.lagrange import LambdaParameterization
@@ -21,6 +24,11 @@ from sb3_lyapunov.lsac.policies import LYAPUNOV_OUTPUTS, LSACPolicy, LyapunovCri
 SelfLSAC = TypeVar("SelfLSAC", bound="LSAC")
 
 LYAPUNOV_CANDIDATES = ("value", "cost")
+#: Which rows of an edge minibatch the decrease ``Delta L`` averages over (see :meth:`LSAC.lyapunov_delta`).
+DECREASE_ROWS = ("all", "in_edge")
+#: Gradient steps with ``lambda`` at ``lambda_max`` and ``Delta L > 0`` throughout, after which LSAC warns once that
+#: the decrease condition is likely infeasible.
+LAMBDA_PINNED_WARN_STEPS = 10_000
 
 
 class LSAC(SafeSAC):
@@ -52,6 +60,8 @@ class LSAC(SafeSAC):
     :param env: The environment (must report ``info["cost"]``), or its registered id.
     :param learning_rate: Learning rate (or schedule) of the Q critic and of the entropy coefficient.
     :param actor_learning_rate: Learning rate (or schedule) of the actor.
+    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
+    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
     :param lyapunov_learning_rate: Learning rate (or schedule) of the Lyapunov critic.
     :param buffer_size: Replay buffer size.
     :param learning_starts: Number of steps of random actions before learning starts.
@@ -70,11 +80,21 @@ class LSAC(SafeSAC):
     :param target_update_interval: Update the target networks every this many gradient steps.
     :param target_entropy: Target entropy when learning ``ent_coef`` (``"auto"``: ``-dim(A)``).
     :param lyapunov_candidate: ``"value"`` or ``"cost"``.
-    :param lyapunov_output: ``"square"`` (default), ``"relu"`` or ``"softplus"`` (see :class:`LyapunovCritic`).
+    :param lyapunov_output: ``"square"`` (default), ``"relu"``, ``"softplus"`` or ``"linear"`` (the authors' code; not
+        constrained to be non-negative), see :class:`LyapunovCritic`.
+    :param decrease_rows: Which rows of the edge minibatch ``Delta L`` averages over: ``"all"`` (default, the paper's
+        condition over D_Delta) or ``"in_edge"`` (only the rows whose state is in Delta, ``e = 1``: the decrease
+        while in Delta). Over one episode the ``"all"`` terms sum to ``L(s_{N+1}) e_{N+1} - L(s_0) e_0 + alpha3 *
+        sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside Delta, so the condition cannot hold
+        for a policy that ever enters Delta from outside; the ``"in_edge"`` terms sum, per stay in Delta that starts
+        at ``s_a``, to ``-L(s_a) + alpha3 * sum_{stay} c_t``: feasible for a policy that leaves Delta quickly
+        enough (``docs/lsac.md``, "Feasibility").
+    :param target_actor: Sample the next actions of the Q and Lyapunov targets from a Polyak (``tau``) copy of the
+        actor instead of the actor itself (the authors' code).
     :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
     :param eta: Edge threshold ``eta >= 0``: a state is in Delta when its cost is ``> eta``.
     :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
-    :param lambda_learning_rate: Learning rate of the multiplier's optimizer.
+    :param lambda_learning_rate: Learning rate (or schedule) of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier (80, as the authors).
     :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
         a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
@@ -100,6 +120,7 @@ class LSAC(SafeSAC):
     policy: LSACPolicy
     lyapunov: LyapunovCritic
     lyapunov_target: LyapunovCritic | None
+    actor_target: Actor | None
 
     def __init__(
         self,
@@ -107,6 +128,8 @@ class LSAC(SafeSAC):
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
         actor_learning_rate: float | Schedule = 1e-4,
+        ent_coef_learning_rate: float | Schedule | None = None,
+        warmup: str = "random",
         lyapunov_learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
@@ -126,10 +149,12 @@ class LSAC(SafeSAC):
         target_entropy: str | float = "auto",
         lyapunov_candidate: str = "value",
         lyapunov_output: str = "square",
+        decrease_rows: str = "all",
+        target_actor: bool = False,
         alpha3: float = 1.0,
         eta: float = 0.0,
         lambda_init: float = 0.8,
-        lambda_learning_rate: float = 3e-4,
+        lambda_learning_rate: float | Schedule = 3e-4,
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
@@ -148,6 +173,8 @@ class LSAC(SafeSAC):
             raise ValueError(f"lyapunov_candidate must be one of {LYAPUNOV_CANDIDATES}, got {lyapunov_candidate!r}")
         if lyapunov_output not in LYAPUNOV_OUTPUTS:
             raise ValueError(f"lyapunov_output must be one of {LYAPUNOV_OUTPUTS}, got {lyapunov_output!r}")
+        if decrease_rows not in DECREASE_ROWS:
+            raise ValueError(f"decrease_rows must be one of {DECREASE_ROWS}, got {decrease_rows!r}")
         if edge_batch_size is not None and (
             isinstance(edge_batch_size, bool) or not isinstance(edge_batch_size, (int, np.integer)) or edge_batch_size < 1
         ):
@@ -157,6 +184,8 @@ class LSAC(SafeSAC):
             env,
             learning_rate=learning_rate,
             actor_learning_rate=actor_learning_rate,
+            ent_coef_learning_rate=ent_coef_learning_rate,
+            warmup=warmup,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
             batch_size=batch_size,
@@ -193,17 +222,28 @@ class LSAC(SafeSAC):
         self.edge_batch_size = None if edge_batch_size is None else int(edge_batch_size)
         self.lyapunov_candidate = lyapunov_candidate
         self.lyapunov_output = lyapunov_output
+        self.decrease_rows = decrease_rows
+        self.target_actor = bool(target_actor)
         self.alpha3 = _check_positive("alpha3", alpha3)
+        # Feasibility diagnostic (host-side counters, updated once per train() call).
+        self._lambda_steps = 0  # gradient steps with an edge minibatch
+        self._lambda_at_max_steps = 0  # ... of which with lambda at lambda_max
+        self._lambda_pinned_steps = 0  # current stretch with lambda at lambda_max and Delta L > 0
+        self._warned_infeasible = False
         if _init_setup_model:
             self._setup_model()
 
     def _setup_model(self) -> None:
-        settings = {"lyapunov_output": self.lyapunov_output, "use_lyapunov_target": self.lyapunov_candidate == "value"}
+        settings = {
+            "lyapunov_output": self.lyapunov_output,
+            "use_lyapunov_target": self.lyapunov_candidate == "value",
+            "use_target_actor": self.target_actor,
+        }
         for key, value in settings.items():
             if key in self.policy_kwargs and self.policy_kwargs[key] != value:
                 raise ValueError(
                     f"policy_kwargs[{key!r}]={self.policy_kwargs[key]!r} contradicts the LSAC setting {value!r} "
-                    "(set lyapunov_output / lyapunov_candidate on LSAC, not in policy_kwargs)."
+                    "(set lyapunov_output / lyapunov_candidate / target_actor on LSAC, not in policy_kwargs)."
                 )
         self.policy_kwargs = {**self.policy_kwargs, **settings}
         super()._setup_model()
@@ -214,6 +254,13 @@ class LSAC(SafeSAC):
         super()._create_aliases()
         self.lyapunov = self.policy.lyapunov
         self.lyapunov_target = self.policy.lyapunov_target
+        self.actor_target = self.policy.actor_target
+
+    def _next_action_actor(self) -> Actor:
+        """
+        :return: The Polyak copy of the actor with ``target_actor``, else the actor.
+        """
+        return self.actor if self.actor_target is None else self.actor_target
 
     @property
     def effective_edge_batch_size(self) -> int:
@@ -240,7 +287,9 @@ class LSAC(SafeSAC):
 
     def lyapunov_delta(self, edge: CostReplayBufferSamples, next_actions_pi: th.Tensor) -> th.Tensor:
         """
-        The decrease ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` on an edge minibatch.
+        The decrease ``Delta L`` on an edge minibatch: the mean of the rows
+        ``L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e``, over all rows (``decrease_rows="all"``, the paper) or over
+        the rows with ``e = 1`` (``"in_edge"``; ``0`` when the minibatch has none).
 
         The Lyapunov critic is frozen here: the gradient of ``Delta L`` reaches the actor only, through
         ``next_actions_pi``.
@@ -262,7 +311,10 @@ class LSAC(SafeSAC):
                     th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
                 )
             value_sa, value_next = values[:n], values[n:]
-        return (value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge).mean()
+        rows = value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge
+        if self.decrease_rows == "all":
+            return rows.mean()
+        return (rows * edge.in_edge).sum() / edge.in_edge.sum().clamp(min=1.0)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """
@@ -275,7 +327,12 @@ class LSAC(SafeSAC):
         update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(self._current_progress_remaining))
         edge_batch_size = self.effective_edge_batch_size
         logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        extra_targets = [(self.lyapunov, self.lyapunov_target)] if self.lyapunov_target is not None else []
+        extra_targets: list[tuple[th.nn.Module, th.nn.Module]] = []
+        if self.lyapunov_target is not None:
+            extra_targets.append((self.lyapunov, self.lyapunov_target))
+        if self.actor_target is not None:
+            extra_targets.append((self.actor, self.actor_target))
+        lambda_bound = self.lagrange.max_value * (1.0 - 1e-6)
         n = batch_size
 
         with self._update_loop():
@@ -297,11 +354,15 @@ class LSAC(SafeSAC):
                 ent_coef, next_actions = self._entropy_and_critic_steps(replay, log_prob, logs)
 
                 lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
-                lyapunov_loss = 0.5 * F.mse_loss(self.lyapunov(replay.observations, replay.actions), lyapunov_target)
+                lyapunov_values = self.lyapunov(replay.observations, replay.actions)
+                lyapunov_loss = 0.5 * F.mse_loss(lyapunov_values, lyapunov_target)
                 self.lyapunov.optimizer.zero_grad()
                 lyapunov_loss.backward()
+                logs["train/lyapunov_grad_norm"].append(th.nn.utils.clip_grad_norm_(self.lyapunov.parameters(), math.inf))
                 self.lyapunov.optimizer.step()
                 logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
+                logs["train/lyapunov_value"].append(lyapunov_values.detach().mean())
+                logs["train/lyapunov_target"].append(lyapunov_target.mean())
 
                 actor_loss = self._sac_actor_loss(replay.observations, actions_pi, log_prob, ent_coef)
                 if edge_active:
@@ -312,6 +373,7 @@ class LSAC(SafeSAC):
                 logs["train/actor_loss"].append(actor_loss.detach())
                 if edge_active:
                     self.lagrange.step(delta)
+                    logs["train/lambda_at_bound"].append((self.lagrange.value >= lambda_bound).float())
                 logs["train/lambda"].append(self.lagrange.value)
 
                 self._update_targets(gradient_step, extra_targets)  # type: ignore[arg-type]
@@ -319,7 +381,45 @@ class LSAC(SafeSAC):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/edge_buffer_size", self.replay_buffer.edge_size)
-        self._record_means(logs)
+        means = self._record_means(logs)
+        self._check_feasibility(means, gradient_steps)
+
+    def _check_feasibility(self, means: dict[str, float], gradient_steps: int) -> None:
+        """
+        Log ``train/lambda_at_max`` (the share of all gradient steps so far, among those with an edge minibatch, that
+        left ``lambda`` at ``lambda_max``) and warn once when ``lambda`` has stayed at its bound for
+        ``LAMBDA_PINNED_WARN_STEPS`` steps while ``Delta L > 0``: the decrease condition is then likely infeasible,
+        and ``lambda`` acts as a fixed penalty ``lambda_max`` rather than as a multiplier.
+
+        :param means: This ``train()`` call's means (``train/lambda_at_bound``, ``train/lyapunov_delta``).
+        :param gradient_steps: Gradient steps of this call.
+        """
+        if "train/lambda_at_bound" not in means:
+            return
+        at_bound = means["train/lambda_at_bound"]
+        self._lambda_steps += gradient_steps
+        self._lambda_at_max_steps += round(at_bound * gradient_steps)
+        self.logger.record("train/lambda_at_max", self._lambda_at_max_steps / self._lambda_steps)
+        pinned = at_bound == 1.0 and means["train/lyapunov_delta"] > 0.0
+        self._lambda_pinned_steps = self._lambda_pinned_steps + gradient_steps if pinned else 0
+        if self._lambda_pinned_steps >= LAMBDA_PINNED_WARN_STEPS and not self._warned_infeasible:
+            self._warned_infeasible = True
+            hint = (
+                "decrease_rows='all' with episodes that start outside Delta: their terms sum to "
+                "L(s_{N+1}) e_{N+1} - L(s_0) e_0 + alpha3 * sum c e >= 0; try decrease_rows='in_edge'"
+                if self.decrease_rows == "all"
+                else "the policy stays in Delta too long for this alpha3"
+            )
+            if self.lyapunov_candidate == "value" and self.alpha3 >= 1.0:
+                hint += "; with the 'value' candidate and alpha3 >= 1 a fitted L_c gives Delta L = (1 - gamma) L(s') >= 0 on "
+                hint += "every edge-to-edge row: use alpha3 < 1"
+            warnings.warn(
+                f"LSAC: lambda has stayed at lambda_max={self.lambda_max:g} for {self._lambda_pinned_steps} gradient steps "
+                f"while the decrease Delta L stayed > 0 (candidate {self.lyapunov_candidate!r}, alpha3={self.alpha3:g}, "
+                f"decrease_rows={self.decrease_rows!r}): the decrease condition is likely infeasible ({hint}); see "
+                "docs/lsac.md, 'Feasibility'. lambda now acts as the fixed penalty lambda_max.",
+                stacklevel=2,
+            )
 
     def lyapunov_value(self, observation: np.ndarray, n_action_samples: int = 16) -> np.ndarray:
         """
@@ -352,7 +452,7 @@ class LSAC(SafeSAC):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "lyapunov", "lyapunov_target"]
+        return [*super()._excluded_save_params(), "lyapunov", "lyapunov_target", "actor_target"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

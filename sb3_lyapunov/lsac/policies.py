@@ -10,18 +10,18 @@ from stable_baselines3.common.policies import BaseModel, ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp, get_actor_critic_arch
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.ensemble import EnsembleContinuousCritic
 
-LYAPUNOV_OUTPUTS = ("relu", "square", "softplus")
+LYAPUNOV_OUTPUTS = ("relu", "square", "softplus", "linear")
 
 
 class LyapunovCritic(BaseModel):
     """
-    Lyapunov critic ``L_c(s, a)``: an MLP on ``[features(s), a]`` with a non-negative output.
+    Lyapunov critic ``L_c(s, a)``: an MLP on ``[features(s), a]``, with a non-negative output except ``"linear"``.
 
     ``output`` selects how the output is kept ``>= 0``:
 
@@ -30,6 +30,8 @@ class LyapunovCritic(BaseModel):
     - ``"relu"``: a ReLU on a single linear output (the paper's text). The output unit goes dead (zero
       value and zero gradient) on every input where its pre-activation is negative.
     - ``"softplus"``: a softplus on a single linear output (strictly positive, never exactly 0).
+    - ``"linear"``: a single linear output, not constrained (the authors' LSAC code): ``L_c`` is only as
+      non-negative as its fit to the non-negative target makes it.
 
     :param observation_space: Observation space.
     :param action_space: Action space.
@@ -38,7 +40,7 @@ class LyapunovCritic(BaseModel):
     :param features_dim: Number of features.
     :param activation_fn: Activation function of the hidden layers.
     :param normalize_images: Whether to divide images by 255.
-    :param output: ``"square"``, ``"relu"`` or ``"softplus"``.
+    :param output: ``"square"``, ``"relu"``, ``"softplus"`` or ``"linear"``.
     """
 
     def __init__(
@@ -67,7 +69,7 @@ class LyapunovCritic(BaseModel):
         """
         :param obs: Observations, shape ``(batch, *obs_shape)``.
         :param actions: Actions scaled to [-1, 1], shape ``(batch, action_dim)``.
-        :return: ``L_c(s, a)``, shape ``(batch, 1)``, ``>= 0``.
+        :return: ``L_c(s, a)``, shape ``(batch, 1)`` (``>= 0`` unless the output is ``"linear"``).
         """
         assert self.features_extractor is not None
         features = self.extract_features(obs, self.features_extractor)
@@ -76,12 +78,15 @@ class LyapunovCritic(BaseModel):
             return pre.square().sum(dim=1, keepdim=True)
         if self.output == "relu":
             return F.relu(pre)
+        if self.output == "linear":
+            return pre
         return F.softplus(pre)
 
 
 class LSACPolicy(SACPolicy):
     """
-    SAC policy (actor, twin Q critic and its target) plus the Lyapunov critic of LSAC and its target.
+    SAC policy (actor, twin Q critic and its target) plus the Lyapunov critic of LSAC and its target, and optionally a
+    Polyak target of the actor (``actor_target``) for the next actions of the Q and Lyapunov targets.
 
     The Lyapunov critic always has its own features extractor and its own optimizer
     (``lyapunov.optimizer``; LSAC sets its learning rate to ``lyapunov_learning_rate``).
@@ -94,6 +99,7 @@ class LSACPolicy(SACPolicy):
     :param lyapunov_net_arch: Hidden layers of the Lyapunov critic (``None``: those of the Q critic).
     :param lyapunov_output: How the Lyapunov critic's output is kept non-negative (see :class:`LyapunovCritic`).
     :param use_lyapunov_target: Whether to build the Polyak target ``L'_c`` (needed by the ``"value"`` candidate).
+    :param use_target_actor: Whether to build a Polyak target of the actor (LSAC's ``target_actor``).
     :param critic_ensemble: Evaluate the twin Q critic (and its target) as one
         :class:`~sb3_lyapunov.common.ensemble.EnsembleContinuousCritic` (stacked weights, one batched matmul per
         layer) instead of SB3's separate ``ContinuousCritic`` MLPs. The same function (tested equal within
@@ -104,6 +110,7 @@ class LSACPolicy(SACPolicy):
 
     lyapunov: LyapunovCritic
     lyapunov_target: LyapunovCritic | None
+    actor_target: Actor | None
 
     def __init__(
         self,
@@ -115,6 +122,7 @@ class LSACPolicy(SACPolicy):
         lyapunov_net_arch: list[int] | None = None,
         lyapunov_output: str = "square",
         use_lyapunov_target: bool = True,
+        use_target_actor: bool = False,
         critic_ensemble: bool = False,
         **kwargs: Any,
     ) -> None:
@@ -126,6 +134,7 @@ class LSACPolicy(SACPolicy):
         self.lyapunov_net_arch = list(lyapunov_net_arch)
         self.lyapunov_output = lyapunov_output
         self.use_lyapunov_target = use_lyapunov_target
+        self.use_target_actor = bool(use_target_actor)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, **kwargs)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
@@ -151,6 +160,12 @@ class LSACPolicy(SACPolicy):
             self.lyapunov_target = self.make_lyapunov()
             self.lyapunov_target.load_state_dict(self.lyapunov.state_dict())
             self.lyapunov_target.set_training_mode(False)
+        self.actor_target = None
+        if self.use_target_actor:
+            # Its own features extractor: a copy of the actor's, moved by the same Polyak update.
+            self.actor_target = self.make_actor(features_extractor=None)
+            self.actor_target.load_state_dict(self.actor.state_dict())
+            self.actor_target.set_training_mode(False)
 
     def make_lyapunov(self) -> LyapunovCritic:
         """
@@ -166,6 +181,7 @@ class LSACPolicy(SACPolicy):
             lyapunov_net_arch=self.lyapunov_net_arch,
             lyapunov_output=self.lyapunov_output,
             use_lyapunov_target=self.use_lyapunov_target,
+            use_target_actor=self.use_target_actor,
             critic_ensemble=self.critic_ensemble,
             share_features_extractor=self.share_features_extractor,
         )

@@ -35,6 +35,8 @@ class SSAC(SafeSAC):
     :param env: The environment (must report ``info["cost"]``), or its registered id.
     :param learning_rate: Learning rate (or schedule) of the Q critic, the cost critic and the entropy coefficient.
     :param actor_learning_rate: Learning rate (or schedule) of the actor.
+    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
+    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
     :param buffer_size: Replay buffer size.
     :param learning_starts: Number of steps of random actions before learning starts.
     :param batch_size: Minibatch size.
@@ -53,7 +55,7 @@ class SSAC(SafeSAC):
     :param cost_limit: The constraint's bound ``d`` on the expected discounted cost.
     :param cost_gamma: Discount of the cost critic, in ``[0, 1)``.
     :param lambda_init: Initial Lagrange multiplier.
-    :param lambda_learning_rate: Learning rate of the multiplier's optimizer.
+    :param lambda_learning_rate: Learning rate (or schedule) of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier.
     :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
         a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
@@ -85,6 +87,8 @@ class SSAC(SafeSAC):
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
         actor_learning_rate: float | Schedule = 1e-4,
+        ent_coef_learning_rate: float | Schedule | None = None,
+        warmup: str = "random",
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -103,7 +107,7 @@ class SSAC(SafeSAC):
         cost_limit: float = 0.5,
         cost_gamma: float = 0.5,
         lambda_init: float = 0.8,
-        lambda_learning_rate: float = 3e-4,
+        lambda_learning_rate: float | Schedule = 3e-4,
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
@@ -128,6 +132,8 @@ class SSAC(SafeSAC):
             env,
             learning_rate=learning_rate,
             actor_learning_rate=actor_learning_rate,
+            ent_coef_learning_rate=ent_coef_learning_rate,
+            warmup=warmup,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
             batch_size=batch_size,
