@@ -419,3 +419,24 @@ def test_pure_python_envs_render_rgb_array(env_id, shape):
     assert first.std() > 0 and not np.array_equal(first, second)  # something drawn, and it moved
     with pytest.raises(ValueError, match="render_mode"):
         type(env.unwrapped)(render_mode="human")
+
+
+def test_cartpole_authors_variant_keywords():
+    """The authors' code's CartPole: cost from x = safe_x, reset noise 0.2, termination at x < -1, force noise."""
+    env = gym.make("CartPoleSafe-v0", cost_start=1.0, reset_noise=0.2, x_min=-1.0, force_noise_std=1.0).unwrapped
+    assert env.cost(3.9) == 0.0 and env.cost(4.5) == pytest.approx(0.5**2 / 5)
+    default = gym.make("CartPoleSafe-v0").unwrapped
+    assert default.cost(3.5) == pytest.approx(0.3**2 / 5)  # the default cost begins at 0.8 * safe_x = 3.2
+    starts = np.array([env.reset(seed=seed)[0] for seed in range(200)])
+    assert np.all(np.abs(starts[:, 1:]) <= 0.2) and np.abs(starts[:, 1:]).max() > 0.15
+    assert np.all((starts[:, 0] >= 0.0) & (starts[:, 0] <= 4.0))  # x still starts in [0, safe_x]: outside the edge set
+    env.reset(seed=0)
+    env.set_state([-0.5, -1.0, 0.0, 0.0])
+    assert not env.step(np.zeros(1, dtype=np.float32))[2]  # x = -0.52: still on the track
+    default.reset(seed=0)
+    default.set_state([-0.5, -1.0, 0.0, 0.0])
+    assert default.step(np.zeros(1, dtype=np.float32))[2]  # the paper's track ends at x = 0
+    with pytest.raises(ValueError, match="x_min must be <= 0"):
+        gym.make("CartPoleSafe-v0", x_min=0.5)
+    with pytest.raises(ValueError, match="reset_noise"):
+        gym.make("CartPoleSafe-v0", reset_noise=-1.0)

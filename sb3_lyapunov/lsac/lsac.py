@@ -26,8 +26,8 @@ SelfLSAC = TypeVar("SelfLSAC", bound="LSAC")
 LYAPUNOV_CANDIDATES = ("value", "cost")
 #: Which rows of an edge minibatch the decrease ``Delta L`` averages over (see :meth:`LSAC.lyapunov_delta`).
 DECREASE_ROWS = ("all", "in_edge")
-#: Gradient steps with ``lambda`` at ``lambda_max`` and ``Delta L > 0`` throughout, after which LSAC warns once that
-#: the decrease condition is likely infeasible.
+#: Gradient steps with ``lambda`` at ``lambda_max`` (and ``Delta L > 0`` on average over them), after which LSAC warns
+#: once that the decrease condition is likely infeasible.
 LAMBDA_PINNED_WARN_STEPS = 10_000
 
 
@@ -228,7 +228,8 @@ class LSAC(SafeSAC):
         # Feasibility diagnostic (host-side counters, updated once per train() call).
         self._lambda_steps = 0  # gradient steps with an edge minibatch
         self._lambda_at_max_steps = 0  # ... of which with lambda at lambda_max
-        self._lambda_pinned_steps = 0  # current stretch with lambda at lambda_max and Delta L > 0
+        self._lambda_pinned_steps = 0  # current stretch of steps with lambda at lambda_max ...
+        self._lambda_pinned_delta = 0.0  # ... and the sum of Delta L over it
         self._warned_infeasible = False
         if _init_setup_model:
             self._setup_model()
@@ -388,8 +389,8 @@ class LSAC(SafeSAC):
         """
         Log ``train/lambda_at_max`` (the share of all gradient steps so far, among those with an edge minibatch, that
         left ``lambda`` at ``lambda_max``) and warn once when ``lambda`` has stayed at its bound for
-        ``LAMBDA_PINNED_WARN_STEPS`` steps while ``Delta L > 0``: the decrease condition is then likely infeasible,
-        and ``lambda`` acts as a fixed penalty ``lambda_max`` rather than as a multiplier.
+        ``LAMBDA_PINNED_WARN_STEPS`` steps while ``Delta L`` was positive on average: the decrease condition is then
+        likely infeasible, and ``lambda`` acts as a fixed penalty ``lambda_max`` rather than as a multiplier.
 
         :param means: This ``train()`` call's means (``train/lambda_at_bound``, ``train/lyapunov_delta``).
         :param gradient_steps: Gradient steps of this call.
@@ -400,9 +401,13 @@ class LSAC(SafeSAC):
         self._lambda_steps += gradient_steps
         self._lambda_at_max_steps += round(at_bound * gradient_steps)
         self.logger.record("train/lambda_at_max", self._lambda_at_max_steps / self._lambda_steps)
-        pinned = at_bound == 1.0 and means["train/lyapunov_delta"] > 0.0
-        self._lambda_pinned_steps = self._lambda_pinned_steps + gradient_steps if pinned else 0
-        if self._lambda_pinned_steps >= LAMBDA_PINNED_WARN_STEPS and not self._warned_infeasible:
+        if at_bound == 1.0:
+            self._lambda_pinned_steps += gradient_steps
+            self._lambda_pinned_delta += means["train/lyapunov_delta"] * gradient_steps
+        else:
+            self._lambda_pinned_steps, self._lambda_pinned_delta = 0, 0.0
+        pinned = self._lambda_pinned_steps >= LAMBDA_PINNED_WARN_STEPS and self._lambda_pinned_delta > 0.0
+        if pinned and not self._warned_infeasible:
             self._warned_infeasible = True
             hint = (
                 "decrease_rows='all' with episodes that start outside Delta: their terms sum to "
