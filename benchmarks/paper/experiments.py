@@ -255,25 +255,36 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     ),
 }
 
+#: SSAC settings swept for issue #13 so that the tuned baseline's constraint is active (with the authors' cost
+#: discount 0.5 and d = 0.5 its multiplier sat at its floor on CartPole-Safe): label -> ``-params`` overrides.
+SSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "ssac": (),
+    "ssac_d=0.05": (("cost_limit", "0.05"),),
+    "ssac_cg=0.99_d=1": (("cost_gamma", "0.99"), ("cost_limit", "1.0")),
+    "ssac_cg=0.99_d=0.1": (("cost_gamma", "0.99"), ("cost_limit", "0.1")),
+}
+
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).
 SCREEN_STEPS = {"CartPoleSafe-v0": 20_000, "PointCircle-v0": 10_000}
 
 
-def lsac_screen(env_id: str, steps: int, seeds: tuple[int, ...], groups: tuple[str, ...] | None = None) -> list[Job]:
+def screen(algo: str, env_id: str, steps: int, seeds: tuple[int, ...], groups: tuple[str, ...] | None = None) -> list[Job]:
     """
-    Screening of LSAC variants (``LSAC_VARIANTS``) on one task: final evaluation only (no recovery, no certificate),
-    so that a variant costs no more than its training.
+    Screening of LSAC variants (``LSAC_VARIANTS``) or SSAC settings (``SSAC_VARIANTS``) on one task: final evaluation
+    only (no recovery, no certificate), so that a variant costs no more than its training.
 
+    :param algo: ``"lsac"`` or ``"ssac"``.
     :param env_id: The task.
     :param steps: Training steps per run.
     :param seeds: Seeds.
     :param groups: Only these variants (default: all).
     :return: The jobs, seed-major.
     """
+    variants = {"lsac": LSAC_VARIANTS, "ssac": SSAC_VARIANTS}[algo]
     short = {"CartPoleSafe-v0": "cartpole", "PointCircle-v0": "pointcircle"}[env_id]
-    names = groups or tuple(LSAC_VARIANTS)
+    names = groups or tuple(variants)
     return [
-        Job(f"screen_lsac_{short}", name, "lsac", env_id, seed, steps, hyperparams=LSAC_VARIANTS[name])
+        Job(f"screen_{algo}_{short}", name, algo, env_id, seed, steps, hyperparams=variants[name])
         for seed in seeds
         for name in names
     ]

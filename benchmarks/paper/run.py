@@ -48,11 +48,11 @@ from experiments import (
     lambda_learning_rate,
     lambda_linear,
     longer_budget,
-    lsac_screen,
     lyapunov_output,
     lyapunov_output_point_circle,
     off_policy,
     on_policy,
+    screen,
 )
 
 ENVS = {
@@ -73,7 +73,7 @@ CPU_STEPS = {
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
-EXPERIMENTS += ["screen-lsac-cartpole", "screen-lsac-pointcircle"]
+EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -105,9 +105,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return lyapunov_output(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "investigate-lyapunov-output-pc":
         return lyapunov_output_point_circle(steps or CPU_STEPS[("off", "PointCircle-v0")], seeds or SEEDS)
-    if name.startswith("screen-lsac-"):
-        env_id = ENVS[name.removeprefix("screen-lsac-")]
-        return lsac_screen(env_id, steps or SCREEN_STEPS[env_id], seeds or SEEDS)
+    if name.startswith("screen-"):
+        _, algo, short = name.split("-")
+        return screen(algo, ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
