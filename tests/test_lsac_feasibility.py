@@ -188,13 +188,14 @@ def stay_segment_sum(model: LSAC, state_costs: list[float], candidate: str, alph
 def test_in_edge_rows_are_feasible_for_a_policy_that_leaves_delta_soon_enough(model):
     """
     decrease_rows="in_edge" drops the entry rows (e = 0, e' = 1): a stay entered at s_a sums to
-    -L(s_a) + alpha3 * sum c_t, negative for the "value" candidate when the stay is short (gamma^(K-1) > alpha3).
+    -L(s_a) + alpha3 * sum c_t, negative for the "value" candidate when the stay is short: at a constant cost,
+    when (1 - gamma^K) / ((1 - gamma) K) > alpha3.
     """
     short_stay = [0.0, 0.0] + [0.3] * 5 + [0.0] * 3  # K = 5 rows in Delta
     long_stay = [0.0, 0.0] + [0.3] * 60 + [0.0] * 3  # K = 60
-    assert stay_segment_sum(model, short_stay, "value", alpha3=0.8) < 0.0  # 0.99^4 = 0.96 > 0.8
-    assert stay_segment_sum(model, long_stay, "value", alpha3=0.8) > 0.0  # 0.99^59 = 0.55 < 0.8
-    assert stay_segment_sum(model, long_stay, "value", alpha3=0.5) < 0.0  # 0.55 > 0.5
+    assert stay_segment_sum(model, short_stay, "value", alpha3=0.8) < 0.0  # K = 5: 0.98 > 0.8
+    assert stay_segment_sum(model, long_stay, "value", alpha3=0.8) > 0.0  # K = 60: 0.75 < 0.8
+    assert stay_segment_sum(model, long_stay, "value", alpha3=0.5) < 0.0  # 0.75 > 0.5
     # alpha3 = 1 with the "value" candidate stays infeasible: a stay can only be discounted, never decrease.
     assert stay_segment_sum(model, short_stay, "value", alpha3=1.0) > 0.0
     # The "cost" candidate: the cost must fall by a factor (1 - alpha3) per step.

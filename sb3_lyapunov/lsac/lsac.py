@@ -87,8 +87,8 @@ class LSAC(SafeSAC):
         while in Delta). Over one episode the ``"all"`` terms sum to ``L(s_{N+1}) e_{N+1} - L(s_0) e_0 + alpha3 *
         sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside Delta, so the condition cannot hold
         for a policy that ever enters Delta from outside; the ``"in_edge"`` terms sum, per stay in Delta that starts
-        at ``s_a``, to ``-L(s_a) + alpha3 * sum_{stay} c_t``: feasible for a policy that leaves Delta quickly
-        enough (``docs/lsac.md``, "Feasibility").
+        at ``s_a``, to ``-L(s_a) + alpha3 * sum_{stay} c_t``: feasible for a policy that leaves Delta soon enough
+        (with the ``"value"`` candidate ``alpha3 < 1`` sets how long a stay may last; ``docs/lsac.md``, "Feasibility").
     :param target_actor: Sample the next actions of the Q and Lyapunov targets from a Polyak (``tau``) copy of the
         actor instead of the actor itself (the authors' code).
     :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
