@@ -213,6 +213,20 @@ def test_in_edge_rows_ignore_the_rows_outside_delta(model):
     assert delta(model, episode, table, np.array([0, 1]), alpha3=0.8, decrease_rows="in_edge") == 0.0
 
 
+def test_to_edge_rows_are_the_authors_condition(model):
+    """
+    decrease_rows="to_edge" (the authors' code): L(s') - L(s, a) + alpha3 c on the rows that reach Delta; a fitted
+    "value" critic gives (1 - gamma) L(s') - (1 - alpha3) c on every such row, entries included.
+    """
+    episode = state_costs_to_episode([0.0, 0.0, 0.4, 0.5, 0.2, 0.0, 0.0])
+    table = value_table(episode["costs"])
+    rows = d_delta_rows(episode)
+    reach = rows[episode["next_in_edge"][rows] == 1]
+    expected = np.mean([(1 - GAMMA) * table[t + 1] - 0.2 * episode["costs"][t] for t in reach])
+    assert delta(model, episode, table, rows, alpha3=0.8, decrease_rows="to_edge") == pytest.approx(expected, rel=1e-5)
+    assert delta(model, episode, table, rows, alpha3=1.0, decrease_rows="to_edge") > 0.0
+
+
 def test_bad_decrease_rows_is_an_error():
     with pytest.raises(ValueError, match="decrease_rows must be one of"):
         LSAC("MlpPolicy", "CartPoleSafe-v0", decrease_rows="edge")

@@ -25,7 +25,7 @@ SelfLSAC = TypeVar("SelfLSAC", bound="LSAC")
 
 LYAPUNOV_CANDIDATES = ("value", "cost")
 #: Which rows of an edge minibatch the decrease ``Delta L`` averages over (see :meth:`LSAC.lyapunov_delta`).
-DECREASE_ROWS = ("all", "in_edge")
+DECREASE_ROWS = ("all", "in_edge", "to_edge")
 #: Gradient steps with ``lambda`` at ``lambda_max`` (and ``Delta L > 0`` on average over them), after which LSAC warns
 #: once that the decrease condition is likely infeasible.
 LAMBDA_PINNED_WARN_STEPS = 10_000
@@ -290,7 +290,8 @@ class LSAC(SafeSAC):
         """
         The decrease ``Delta L`` on an edge minibatch: the mean of the rows
         ``L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e``, over all rows (``decrease_rows="all"``, the paper) or over
-        the rows with ``e = 1`` (``"in_edge"``; ``0`` when the minibatch has none).
+        the rows with ``e = 1`` (``"in_edge"``; ``0`` when the minibatch has none); ``"to_edge"``: the mean of
+        ``L_c(s', pi(s')) - L_c(s, a) + alpha3 c`` over the rows with ``e' = 1`` (the authors' code).
 
         The Lyapunov critic is frozen here: the gradient of ``Delta L`` reaches the actor only, through
         ``next_actions_pi``.
@@ -312,10 +313,14 @@ class LSAC(SafeSAC):
                     th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
                 )
             value_sa, value_next = values[:n], values[n:]
-        rows = value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge
-        if self.decrease_rows == "all":
-            return rows.mean()
-        return (rows * edge.in_edge).sum() / edge.in_edge.sum().clamp(min=1.0)
+        if self.decrease_rows == "to_edge":
+            rows, weights = value_next - value_sa + self.alpha3 * edge.costs, edge.next_in_edge
+        else:
+            rows = value_next * edge.next_in_edge - (value_sa - self.alpha3 * edge.costs) * edge.in_edge
+            if self.decrease_rows == "all":
+                return rows.mean()
+            weights = edge.in_edge
+        return (rows * weights).sum() / weights.sum().clamp(min=1.0)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """
