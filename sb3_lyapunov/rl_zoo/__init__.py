@@ -130,11 +130,29 @@ def patch_exp_manager(module: ModuleType) -> None:
     """
     Make ``rl_zoo3.exp_manager.ExperimentManager`` default to this package's hyperparameter files.
 
-    Only the default changes: an explicit ``config`` (``-conf``) is always used as given.
+    Only the default changes: an explicit ``config`` (``-conf``) is always used as given. The zoo's ``lin_<value>``
+    schedule strings, which it reads for ``learning_rate`` only, also work for this package's other rates
+    (``actor_learning_rate``, ``lyapunov_learning_rate``, ``lambda_learning_rate``, ``ent_coef_learning_rate``, ...: every
+    key ending in ``_learning_rate``).
 
     :param module: The module ``rl_zoo3.exp_manager``.
     """
     manager_cls = module.ExperimentManager
+    original_schedules = manager_cls._preprocess_schedules
+    if not getattr(original_schedules, _PATCHED_MARK, False):
+
+        def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+            hyperparams = original_schedules(hyperparams)
+            for key, value in hyperparams.items():
+                if key.endswith("_learning_rate") and isinstance(value, str):
+                    kind, _, initial = value.partition("_")
+                    if kind != "lin":
+                        raise ValueError(f"{key}: only 'lin_<value>' schedules are supported, got {value!r}")
+                    hyperparams[key] = module.SimpleLinearSchedule(float(initial))
+            return hyperparams
+
+        setattr(_preprocess_schedules, _PATCHED_MARK, True)
+        manager_cls._preprocess_schedules = staticmethod(_preprocess_schedules)
     original_init = manager_cls.__init__
     if getattr(original_init, _PATCHED_MARK, False):
         return
