@@ -290,6 +290,11 @@ def test_target_actor_gives_the_next_actions_and_follows_the_actor():
     assert plain.actor_target is None and plain._next_action_actor() is plain.actor
 
 
+def test_target_actor_with_gsde_is_an_error():
+    with pytest.raises(ValueError, match="target_actor=True is not supported with use_sde=True"):
+        LSAC("MlpPolicy", "CartPoleSafe-v0", target_actor=True, use_sde=True)
+
+
 def test_target_actor_is_saved_and_loaded(tmp_path):
     model = LSAC("MlpPolicy", "CartPoleSafe-v0", policy_kwargs={"net_arch": [8]}, target_actor=True, learning_starts=50)
     model.learn(120)

@@ -175,6 +175,8 @@ class LSAC(SafeSAC):
             raise ValueError(f"lyapunov_output must be one of {LYAPUNOV_OUTPUTS}, got {lyapunov_output!r}")
         if decrease_rows not in DECREASE_ROWS:
             raise ValueError(f"decrease_rows must be one of {DECREASE_ROWS}, got {decrease_rows!r}")
+        if target_actor and use_sde:
+            raise ValueError("target_actor=True is not supported with use_sde=True (the copy would keep its own noise).")
         if edge_batch_size is not None and (
             isinstance(edge_batch_size, bool) or not isinstance(edge_batch_size, (int, np.integer)) or edge_batch_size < 1
         ):
@@ -382,7 +384,7 @@ class LSAC(SafeSAC):
                     logs["train/lambda_at_bound"].append((self.lagrange.value >= lambda_bound).float())
                 logs["train/lambda"].append(self.lagrange.value)
 
-                self._update_targets(gradient_step, extra_targets)  # type: ignore[arg-type]
+                self._update_targets(gradient_step, extra_targets)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
