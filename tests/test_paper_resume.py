@@ -1,0 +1,198 @@
+"""
+benchmarks/paper/resumable_train.py: a run killed after a checkpoint and resumed ends exactly as an uninterrupted one.
+
+Each case trains three times in subprocesses (RL Zoo, tiny networks and budgets): once straight through without
+checkpoints, once with checkpoints and SIGKILLed between two of them, then resumed with the same arguments. The
+final models must have equal tensors (every state dict: policy with actor, critics, Lyapunov critic; every
+optimizer; the multiplier; the entropy coefficient), equal replay buffers, and equal monitor rows.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import pickle
+import signal
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch as th
+
+BENCHMARKS = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "paper"
+
+#: Child process: the entry point, with a callback that SIGKILLs the process at a given step.
+CHILD = """
+import os, signal, sys
+sys.path.insert(0, {benchmarks!r})
+from stable_baselines3.common.callbacks import BaseCallback
+import resumable_train
+
+class Kill(BaseCallback):
+    def _on_step(self):
+        if self.num_timesteps == {kill_at}:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return True
+
+resumable_train.main(sys.argv[1:], extra_callbacks=[Kill()] if {kill_at} > 0 else [])
+"""
+
+CASES = {
+    # Off-policy: checkpoints every 150 steps, killed at 380 (after the checkpoint of step 300), 500 steps.
+    "lsac-cartpole": (
+        ["--algo", "lsac", "--env", "CartPoleSafe-v0", "-n", "500"],
+        ["learning_starts:100", "batch_size:32", "edge_batch_size:32", "policy_kwargs:dict(net_arch=[16, 16])"],
+        150,
+        380,
+    ),
+    # On-policy: iterations of 64 steps, a checkpoint every second one, killed in the fifth iteration.
+    "lcpo-cartpole": (
+        ["--algo", "lcpo", "--env", "CartPoleSafe-v0", "-n", "448"],
+        ["n_steps:64", "batch_size:64", "policy_kwargs:dict(net_arch=[16, 16])"],
+        128,
+        300,
+    ),
+}
+
+
+def train(folder: pathlib.Path, case: str, checkpoint_every: int, kill_at: int = 0) -> subprocess.CompletedProcess:
+    """
+    :param folder: Working directory (the zoo's ``-f logs`` goes there).
+    :param case: A key of ``CASES``.
+    :param checkpoint_every: ``--checkpoint-every``.
+    :param kill_at: SIGKILL the run at this step (0: never).
+    :return: The finished process.
+    """
+    zoo_args, params, _, _ = CASES[case]
+    args = [*zoo_args, "--seed", "3", "-f", "logs", "--eval-freq", "-1", "--num-threads", "1", "--save-replay-buffer"]
+    args += ["--checkpoint-every", str(checkpoint_every), "-params", *params]
+    code = CHILD.format(benchmarks=str(BENCHMARKS), kill_at=kill_at)
+    folder.mkdir(exist_ok=True)
+    return subprocess.run([sys.executable, "-c", code, *args], cwd=folder, capture_output=True, text=True, timeout=600)
+
+
+def run_folder(folder: pathlib.Path, case: str) -> pathlib.Path:
+    """:return: The zoo run folder of ``case`` under ``folder``."""
+    zoo_args = CASES[case][0]
+    return folder / "logs" / zoo_args[1] / f"{zoo_args[3]}_1"
+
+
+def tensors_equal(a: Any, b: Any, where: str) -> None:
+    """Assert that two (nested) state dicts hold equal tensors and values."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for key in a:
+            tensors_equal(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            tensors_equal(x, y, f"{where}[{i}]")
+    elif isinstance(a, th.Tensor):
+        assert th.equal(a, b), f"{where} differs"
+    else:
+        assert a == b, f"{where}: {a!r} != {b!r}"
+
+
+def final_state(folder: pathlib.Path, case: str) -> tuple[dict[str, Any], Any, pd.DataFrame, int, int]:
+    """:return: The final model's state dicts, its replay buffer, the monitor rows, num_timesteps and _n_updates."""
+    from sb3_lyapunov.rl_zoo import algorithm_class
+
+    run = run_folder(folder, case)
+    algo, env_id = CASES[case][0][1], CASES[case][0][3]
+    model = algorithm_class(algo).load(run / f"{env_id}.zip", device="cpu")
+    names, _ = model._get_torch_save_params()
+    states = {name: model.get_parameters()[name] for name in names}
+    buffer = None
+    if (run / "replay_buffer.pkl").exists():
+        with open(run / "replay_buffer.pkl", "rb") as file:
+            buffer = pickle.load(file)
+    monitor = pd.read_csv(run / "0.monitor.csv", skiprows=1).drop(columns="t")
+    return states, buffer, monitor, model.num_timesteps, model._n_updates
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_killed_and_resumed_run_equals_uninterrupted_run(case, tmp_path):
+    every, kill_at = CASES[case][2], CASES[case][3]
+    straight = train(tmp_path / "straight", case, checkpoint_every=0)
+    assert straight.returncode == 0, straight.stderr[-3000:]
+
+    killed = train(tmp_path / "resumed", case, every, kill_at=kill_at)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    run = run_folder(tmp_path / "resumed", case)
+    checkpoints = sorted(os.listdir(run / "checkpoints"))
+    last = (kill_at // every) * every if CASES[case][0][1] == "lsac" else (kill_at // 64) // 2 * 128
+    assert checkpoints == [f"step_{last}"], "only the last complete checkpoint is kept"
+    rows_at_kill = len(pd.read_csv(run / "0.monitor.csv", skiprows=1))
+
+    resumed = train(tmp_path / "resumed", case, every)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"checkpoints/step_{last} (step {last})" in resumed.stdout
+    assert not (run / "checkpoints").exists(), "the checkpoints are removed once the final model is saved"
+    assert not (tmp_path / "resumed" / "logs" / CASES[case][0][1] / f"{CASES[case][0][3]}_2").exists()
+
+    states_a, buffer_a, monitor_a, steps_a, updates_a = final_state(tmp_path / "straight", case)
+    states_b, buffer_b, monitor_b, steps_b, updates_b = final_state(tmp_path / "resumed", case)
+    assert (steps_a, updates_a) == (steps_b, updates_b)
+    tensors_equal(states_a, states_b, "state dicts")
+    if buffer_a is not None:
+        assert buffer_a.pos == buffer_b.pos
+        for name in ("observations", "actions", "rewards", "dones", "costs"):
+            assert np.array_equal(getattr(buffer_a, name), getattr(buffer_b, name)), f"replay buffer {name}"
+    assert len(monitor_a) > rows_at_kill > 0
+    pd.testing.assert_frame_equal(monitor_a, monitor_b)
+
+    # progress.csv: every training value logged by the straight run is logged by the resumed one, in the same rows.
+    progress_a = pd.read_csv(run_folder(tmp_path / "straight", case) / "progress.csv")
+    progress_b = pd.read_csv(run / "progress.csv")
+    train_columns = [c for c in progress_a.columns if c.startswith(("train/", "rollout/")) and "learning_rate" not in c]
+    assert train_columns
+    pd.testing.assert_frame_equal(progress_a[train_columns], progress_b[train_columns])
+
+
+def test_resume_with_other_arguments_is_an_error(tmp_path):
+    killed = train(tmp_path / "run", "lsac-cartpole", 150, kill_at=200)
+    assert killed.returncode == -signal.SIGKILL
+    CASES["other"] = (["--algo", "lsac", "--env", "CartPoleSafe-v0", "-n", "600"], *CASES["lsac-cartpole"][1:])
+    try:
+        other = train(tmp_path / "run", "other", 150)
+    finally:
+        del CASES["other"]
+    assert other.returncode != 0
+    assert "cannot resume" in other.stderr and "n_timesteps" in other.stderr
+
+
+def test_mujoco_env_snapshot_continues_exactly(tmp_path):
+    """Point-Circle (MuJoCo): the pickled training environment steps on exactly as the original."""
+    import io
+
+    sys.path.insert(0, str(BENCHMARKS))
+    import resumable_train
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import sb3_lyapunov  # noqa: F401  (registers the environments)
+    from sb3_lyapunov.rl_zoo.wrappers import monitor_episode_cost
+
+    env = make_vec_env("PointCircle-v0", seed=1, monitor_dir=str(tmp_path), wrapper_class=monitor_episode_cost)
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(100):  # into the second episode (65 steps each)
+        env.step(rng.uniform(-1, 1, (1, 2)))
+    buffer = io.BytesIO()
+    resumable_train._EnvPickler(buffer).dump(env)
+    buffer.seek(0)
+    writers = {os.path.realpath(m.results_writer.file_handler.name): m.results_writer for m in resumable_train.monitors(env)}
+    copy = resumable_train._EnvUnpickler(buffer, writers).load()
+    assert copy.envs[0].unwrapped is not env.envs[0].unwrapped
+    episodes = 0
+    for _ in range(200):
+        action = rng.uniform(-1, 1, (1, 2))
+        (obs_a, reward_a, done_a, (info_a,)), (obs_b, reward_b, done_b, (info_b,)) = env.step(action), copy.step(action)
+        assert np.array_equal(obs_a, obs_b) and np.array_equal(reward_a, reward_b) and np.array_equal(done_a, done_b)
+        for info in (info_a, info_b):
+            info.get("episode", {}).pop("t", None)  # wall-clock time
+        np.testing.assert_equal(info_a, info_b)
+        episodes += int(done_a[0])
+    assert episodes >= 2
