@@ -1,8 +1,10 @@
 """The report script of benchmarks/paper: how it refreshes the tables of docs/results.md and keeps earlier rows."""
 
 import importlib.util
+import json
 import pathlib
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -69,3 +71,95 @@ def test_with_earlier_rows_keeps_only_experiments_missing_now(report, tmp_path):
 
 def test_seed_list(report):
     assert report.seed_list(pd.Series([2, 0, 1, 0])) == "0,1,2"
+
+
+TRAIN_LOG = """Using cpu device
+------------------------------------
+| rollout/              |          |
+|    ep_len_mean        | 12       |
+| time/                 |          |
+|    iterations         | 1        |
+------------------------------------
+------------------------------------
+| rollout/              |          |
+|    ep_len_mean        | 14       |
+| train/                |          |
+|    dual_case          | 0        |
+|    dual_case_name     | recovery |
+|    kl                 | 0.00312  |
+------------------------------------
+Saving to logs/lcpo/CartPoleSafe-v0_1
+"""
+
+
+def test_stdout_tables_reads_back_the_logged_values(report, tmp_path):
+    log = tmp_path / "train.log"
+    log.write_text(TRAIN_LOG)
+    tables = report.stdout_tables(str(log))
+    assert tables["rollout/ep_len_mean"].tolist() == [12, 14]
+    assert tables["train/dual_case"].isna().tolist() == [True, False]
+    assert tables["train/kl"].iloc[1] == pytest.approx(0.00312)
+    assert "train/dual_case_name" not in tables, "text values are left out"
+
+
+def fake_job(root, experiment="onpolicy_CartPoleSafe-v0", group="lcpo", seed=0, final_return=1.0, progress=None):
+    """A finished job folder as run.py leaves it (result.json, monitor file, progress.csv)."""
+    job_dir = root / experiment / f"{group}_seed{seed}"
+    run = job_dir / "logs" / group / "CartPoleSafe-v0_1"
+    run.mkdir(parents=True)
+    (run / "0.monitor.csv").write_text(
+        '#{"t_start": 0, "env_id": "CartPoleSafe-v0"}\nr,l,t,ep_cost,ep_violations\n1.0,10,0.1,0.5,2\n2.0,20,0.2,0.0,0\n'
+    )
+    if progress is not None:
+        progress.to_csv(run / "progress.csv", index=False)
+    job = {"experiment": experiment, "env_id": "CartPoleSafe-v0", "group": group, "algo": group, "seed": seed}
+    job |= {"steps": 30, "train_wall_s": 5.0}
+    final = {"return_mean": final_return, "cost_mean": 0.0, "violations_mean": 0.0, "length_mean": 10.0, "n_episodes": 2}
+    (job_dir / "result.json").write_text(json.dumps({"job": job, "final": final}))
+    return job_dir
+
+
+def test_training_diagnostics_recovery_fraction_and_lambda(report, tmp_path):
+    progress = pd.DataFrame({"train/dual_case": [None, 0, 3, 0, 0], "time/iterations": [1, 2, 3, 4, None]})
+    job_dir = fake_job(tmp_path, progress=progress)
+    diagnostics = report.training_diagnostics(report.load_job(str(job_dir)))
+    assert diagnostics["train_recovery_fraction"] == 0.75, "3 of the 4 updates took the recovery case (0)"
+    assert np.isnan(diagnostics["train_final_lambda"]) and np.isnan(diagnostics["train_lambda_at_max"])
+
+    progress = pd.DataFrame({"train/lambda": [0.8, 5.0, None], "train/lambda_at_max": [0.0, 0.1, 0.25]})
+    job_dir = fake_job(tmp_path, "offpolicy_CartPoleSafe-v0", "lsac", progress=progress)
+    diagnostics = report.training_diagnostics(report.load_job(str(job_dir)))
+    assert diagnostics["train_final_lambda"] == 5.0 and diagnostics["train_lambda_at_max"] == 0.25
+    assert np.isnan(diagnostics["train_recovery_fraction"])
+
+    job_dir = fake_job(tmp_path, seed=1)  # no progress.csv: the tables of train.log
+    (job_dir / "train.log").write_text(TRAIN_LOG)
+    assert report.training_diagnostics(report.load_job(str(job_dir)))["train_recovery_fraction"] == 1.0
+
+
+def test_update_runs_csv_replaces_the_run_and_keeps_the_others(report, tmp_path):
+    path = tmp_path / "docs" / "runs.csv"
+    earlier = pd.DataFrame({"experiment": ["other"], "env": ["E"], "group": ["g"], "seed": [0], "final_return": [7.5]})
+    path.parent.mkdir()
+    earlier.to_csv(path, index=False)
+    first = fake_job(tmp_path / "runs", seed=0, final_return=1.0)
+    second = fake_job(tmp_path / "runs", seed=1, final_return=2.0)
+    report.update_runs_csv(str(path), str(first))
+    report.update_runs_csv(str(path), str(second))
+    once = path.read_text()
+    report.update_runs_csv(str(path), str(second))
+    assert path.read_text() == once, "idempotent"
+    table = pd.read_csv(path)
+    on_policy = "onpolicy_CartPoleSafe-v0"
+    assert table[["experiment", "seed"]].values.tolist() == [["other", 0], [on_policy, 0], [on_policy, 1]]
+    assert "train_recovery_fraction" in table and table["final_return"].tolist() == [7.5, 1.0, 2.0]
+    row = report.per_run_table([report.load_job(str(first))])
+    assert table.columns.tolist()[:5] == earlier.columns.tolist(), "the file's columns keep their order"
+    assert set(table.columns) == set(row.columns), "the row's new columns are added"
+
+    rerun = json.loads((first / "result.json").read_text())
+    rerun["final"]["return_mean"] = 3.0
+    (first / "result.json").write_text(json.dumps(rerun))
+    report.update_runs_csv(str(path), str(first))
+    table = pd.read_csv(path)
+    assert table["final_return"].tolist() == [7.5, 3.0, 2.0], "a re-run job's row replaces its row, in place"

@@ -17,22 +17,44 @@ standard deviation over seeds (ddof = 1).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import glob
 import json
+import math
 import os
 import re
 import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from stable_baselines3.common.monitor import load_results
 
+from sb3_lyapunov.common.trust_region import DualCase
+
+#: Number format of the CSV tables.
+FLOAT_FORMAT = "%.6g"
+#: The columns that name a run in ``runs.csv`` (its job folder ``<experiment>/<group>_seed<seed>``).
+RUN_KEY = ["experiment", "group", "seed"]
+
 #: Moving-average window (episodes) of the off-policy learning curves (episodes are 250 / 65 steps; 50 on-policy).
 WINDOWS = {"CartPoleSafe-v0": 10, "PointCircle-v0": 10}
+
+
+def load_job(job_dir: str) -> dict[str, Any]:
+    """
+    :param job_dir: A finished job's folder (``<runs>/<experiment>/<job>``).
+    :return: Its ``result.json``, with the folder as ``"dir"``.
+    """
+    with open(os.path.join(job_dir, "result.json")) as file:
+        result = json.load(file)
+    result["dir"] = job_dir
+    return result
 
 
 def load_jobs(runs: str) -> list[dict[str, Any]]:
@@ -40,13 +62,7 @@ def load_jobs(runs: str) -> list[dict[str, Any]]:
     :param runs: The runs directory of ``run.py``.
     :return: The ``result.json`` of every finished job.
     """
-    results = []
-    for path in sorted(glob.glob(os.path.join(runs, "*", "*", "result.json"))):
-        with open(path) as file:
-            result = json.load(file)
-        result["dir"] = os.path.dirname(path)
-        results.append(result)
-    return results
+    return [load_job(os.path.dirname(path)) for path in sorted(glob.glob(os.path.join(runs, "*", "*", "result.json")))]
 
 
 def run_folder(result: dict[str, Any]) -> str:
@@ -79,6 +95,75 @@ def training_safety(result: dict[str, Any]) -> dict[str, float]:
     }
 
 
+def stdout_tables(path: str) -> pd.DataFrame:
+    """
+    Read back the tables SB3's logger printed (one per dump) from a training run's standard output.
+
+    :param path: The run's ``train.log``.
+    :return: One row per table, one column per key (``"train/dual_case"``, ...); values as printed (3 digits).
+    """
+    rows: list[dict[str, Any]] = []
+    row: dict[str, Any] = {}
+    section = ""
+    with open(path, errors="replace") as file:
+        for line in file:
+            cells = [cell.strip() for cell in line.strip().split("|")]
+            if line.startswith("-") and set(line.strip()) == {"-"}:
+                if row:
+                    rows.append(row)
+                row = {}
+            elif len(cells) == 4 and cells[0] == cells[3] == "" and cells[1]:
+                if not cells[2]:
+                    section = cells[1]
+                else:
+                    with contextlib.suppress(ValueError):
+                        row[section + cells[1]] = float(cells[2])
+    return pd.DataFrame(rows)
+
+
+def training_log(result: dict[str, Any]) -> pd.DataFrame:
+    """
+    :param result: A job's result.
+    :return: What SB3's logger wrote during training: the run's ``progress.csv`` (``resumable_train.py``), or for
+        runs without one the tables of its ``train.log`` (these lack the last update's ``train/*`` values).
+    """
+    progress = os.path.join(run_folder(result), "progress.csv")
+    if os.path.exists(progress):
+        return pd.read_csv(progress)
+    train_log = os.path.join(result["dir"], "train.log")
+    return stdout_tables(train_log) if os.path.exists(train_log) else pd.DataFrame()
+
+
+def last_logged(log: pd.DataFrame, key: str) -> float:
+    """
+    :param log: A training log (:func:`training_log`).
+    :param key: A logger key.
+    :return: Its last value, or NaN if it was never logged.
+    """
+    values = log[key].dropna() if key in log else ()
+    return float(values.iloc[-1]) if len(values) else math.nan
+
+
+def training_diagnostics(result: dict[str, Any]) -> dict[str, float]:
+    """
+    Constraint diagnostics of the training run, from its training log (NaN where the algorithm logs no such value).
+
+    :param result: A job's result.
+    :return: ``train_recovery_fraction`` (on-policy: share of the trust-region updates whose ``train/dual_case`` was
+        the recovery case, ``DualCase.RECOVERY``; without ``train/dual_case`` the last ``train/recovery_fraction``),
+        ``train_final_lambda`` (the last logged ``train/lambda``) and ``train_lambda_at_max`` (the last logged
+        ``train/lambda_at_max``: LSAC's share of updates with the multiplier at its bound).
+    """
+    log = training_log(result)
+    cases = log["train/dual_case"].dropna() if "train/dual_case" in log else ()
+    recovery = float((cases == int(DualCase.RECOVERY)).mean()) if len(cases) else last_logged(log, "train/recovery_fraction")
+    return {
+        "train_recovery_fraction": recovery,
+        "train_final_lambda": last_logged(log, "train/lambda"),
+        "train_lambda_at_max": last_logged(log, "train/lambda_at_max"),
+    }
+
+
 def per_run_table(results: list[dict[str, Any]]) -> pd.DataFrame:
     """
     :param results: Finished jobs.
@@ -105,9 +190,51 @@ def per_run_table(results: list[dict[str, Any]]) -> pd.DataFrame:
                     for name in ("return", "cost", "violations")
                 },
                 **training_safety(result),
+                **training_diagnostics(result),
             }
         )
     return pd.DataFrame(rows)
+
+
+@contextlib.contextmanager
+def locked_folder(folder: str) -> Iterator[None]:
+    """
+    :param folder: A folder, locked (``flock``) while the context lasts, against other processes and threads.
+    """
+    descriptor = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock
+
+
+def update_runs_csv(path: str, job_dir: str) -> None:
+    """
+    Put a finished job's row (:func:`per_run_table`) into a per-run table such as ``docs/results/runs.csv``: in
+    place of the row of the same run (:data:`RUN_KEY`) if there is one, else at the end. Other rows are left as they
+    are; columns the file lacks are added (empty for its other rows). The file is replaced atomically.
+
+    :param path: The CSV file (created if missing).
+    :param job_dir: The job's folder, with its ``result.json``.
+    """
+    row = per_run_table([load_job(job_dir)])
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    with locked_folder(folder):
+        table = row
+        if os.path.exists(path):
+            table = pd.read_csv(path)
+            same = (table[RUN_KEY] == row[RUN_KEY].iloc[0]).all(axis=1)
+            at = int(same.to_numpy().argmax()) if same.any() else len(table)
+            table = pd.concat([table.iloc[:at], row, table.iloc[at:][~same.iloc[at:]]], ignore_index=True)
+        with tempfile.NamedTemporaryFile("w", dir=folder, prefix=".runs-", suffix=".csv", delete=False) as file:
+            table.to_csv(file, index=False, float_format=FLOAT_FORMAT)
+        if os.path.exists(path):
+            shutil.copymode(path, file.name)
+        else:
+            os.chmod(file.name, 0o644)
+        os.replace(file.name, path)
 
 
 def seed_list(seeds: pd.Series) -> str:
@@ -398,11 +525,11 @@ def main() -> None:
     if args.keep_earlier:
         runs = with_earlier_rows(runs, os.path.join(out_results, "runs.csv"))
         certificates = with_earlier_rows(certificates, os.path.join(out_results, "certificates.csv"))
-    runs.to_csv(os.path.join(out_results, "runs.csv"), index=False, float_format="%.6g")
+    runs.to_csv(os.path.join(out_results, "runs.csv"), index=False, float_format=FLOAT_FORMAT)
     summary = summary_table(runs)
-    summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format="%.6g")
+    summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format=FLOAT_FORMAT)
     if len(certificates):
-        certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format="%.6g")
+        certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format=FLOAT_FORMAT)
     blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
     if len(certificates):
         blocks["certificates"] = markdown_certificates(certificates)

@@ -1,8 +1,10 @@
 """
 Run the paper's experiments (queue of RL Zoo training runs + evaluation of each final policy).
 
-One command per experiment; every finished job writes ``<runs>/<experiment>/<job>/result.json`` at once,
-so a queue cut off still leaves the finished results, and a re-run skips finished jobs::
+One command per experiment; every finished job writes ``<runs>/<experiment>/<job>/result.json`` at once
+(and, with ``--results-csv``, its row of ``report.py``'s per-run table), so a queue cut off still leaves the
+finished results; a re-run skips finished jobs and resumes interrupted training runs from their last
+checkpoint (``--checkpoint-every``, ``resumable_train.py``)::
 
     cd "$(mktemp -d)"   # MuJoCo and the zoo write into the working directory
     python /work/main/benchmarks/paper/run.py offpolicy-cartpole --runs runs --jobs 2
@@ -11,9 +13,10 @@ so a queue cut off still leaves the finished results, and a re-run skips finishe
     python /work/main/benchmarks/paper/run.py cpu-queue --runs runs --jobs 2        # docs/results.md
     python /work/main/benchmarks/paper/run.py offpolicy-halfcheetah --paper-budget  # MuJoCo, paper scale
 
-Training: ``python -m rl_zoo3.train --algo <algo> --env <env> -n <steps> --seed <seed> --eval-freq -1
---num-threads 1`` (hyperparameters: ``zoo_hyperparams/<algo>.yml``; monitor files with ``ep_cost`` and
-``ep_violations``), in ``<job>/logs/<algo>/<env>_1/``. Evaluation of the final model (``<env>.zip``),
+Training: ``python resumable_train.py --checkpoint-every <n> --algo <algo> --env <env> -n <steps> --seed <seed>
+--eval-freq -1 --num-threads 1``, i.e. ``rl_zoo3.train`` with checkpoints (hyperparameters:
+``zoo_hyperparams/<algo>.yml``; monitor files with ``ep_cost`` and ``ep_violations``; ``progress.csv``), in
+``<job>/logs/<algo>/<env>_1/``. Evaluation of the final model (``<env>.zip``),
 in a second process: ``evaluate_safety`` (``--eval-episodes`` episodes of an environment seeded
 ``10000 + seed``, with the deterministic policy and again with the stochastic one); on CartPoleSafe-v0
 and PointCircle-v0 off-policy runs ``evaluate_recovery`` (impulse protocol,
@@ -36,6 +39,7 @@ import gymnasium as gym
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+import report
 from experiments import (
     CERT_START_OUTSIDE,
     PAPER_STEPS,
@@ -54,6 +58,7 @@ from experiments import (
     on_policy,
     screen,
 )
+from resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
 
 ENVS = {
     "cartpole": "CartPoleSafe-v0",
@@ -119,13 +124,15 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     return (off_policy if side == "off" else on_policy)(env_id, n, seeds or SEEDS)
 
 
-def train_command(job: Job, log_folder: str) -> list[str]:
+def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_EVERY) -> list[str]:
     """
     :param job: The job.
     :param log_folder: The zoo's ``-f``.
-    :return: The RL Zoo command line of the job's training run.
+    :param checkpoint_every: Steps between checkpoints.
+    :return: The command line of the job's training run (``rl_zoo3.train``'s arguments, to ``resumable_train.py``).
     """
-    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", job.algo, "--env", job.env_id]
+    command = [sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "resumable_train.py")]
+    command += ["--checkpoint-every", str(checkpoint_every), "--algo", job.algo, "--env", job.env_id]
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
     if job.env_kwargs:
         command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in job.env_kwargs]]
@@ -134,41 +141,64 @@ def train_command(job: Job, log_folder: str) -> list[str]:
     return command
 
 
-def run_job(job: Job, runs: str, settings: dict[str, Any]) -> str:
+def run_job(
+    job: Job,
+    runs: str,
+    settings: dict[str, Any],
+    checkpoint_every: int = CHECKPOINT_EVERY,
+    results_csv: str | None = None,
+) -> str:
     """
-    Train (unless already trained) and evaluate (unless already evaluated) one job.
+    Train (unless already trained; resuming from the last checkpoint if there is one) and evaluate (unless already
+    evaluated) one job; then put its row into ``results_csv``.
 
     :param job: The job.
     :param runs: The runs directory.
     :param settings: Evaluation settings (``eval_episodes``, ``recovery_episodes``, ``cert_episodes``).
+    :param checkpoint_every: Steps between checkpoints of the training run.
+    :param results_csv: A per-run table (e.g. ``docs/results/runs.csv``) receiving the job's row, or None.
     :return: A one-line status.
     """
     job_dir = os.path.join(runs, job.experiment, job.name)
     result_path = os.path.join(job_dir, "result.json")
     if os.path.exists(result_path):
+        if results_csv:  # idempotent: the row replaces the job's earlier one
+            report.update_runs_csv(results_csv, job_dir)
         return f"{job.experiment}/{job.name}: done before"
     os.makedirs(job_dir, exist_ok=True)
     if not claim(job_dir):
         return f"{job.experiment}/{job.name}: running in another driver"
     log_folder = os.path.join(job_dir, "logs")
-    model_path = os.path.join(log_folder, job.algo, f"{job.env_id}_1", f"{job.env_id}.zip")
+    run_folder = os.path.join(log_folder, job.algo, f"{job.env_id}_1")
+    model_path = os.path.join(run_folder, f"{job.env_id}.zip")
+    spec_path = os.path.join(job_dir, "job.json")
     train_wall = None
     if not os.path.exists(model_path):
-        if os.path.exists(log_folder):  # an interrupted run: start again from scratch
+        checkpoint = latest_checkpoint(run_folder)
+        if checkpoint is None and os.path.exists(log_folder):  # interrupted before its first checkpoint: start again
             subprocess.run(["rm", "-rf", log_folder], check=True)
+        # The training time of the earlier sessions up to the checkpoint (the steps after it are done again).
+        wall_before = checkpoint_info(checkpoint)["train_wall_s"] if checkpoint else 0.0
         start = time.time()
-        with open(os.path.join(job_dir, "train.log"), "w") as log:
-            command = ["nice", "-n", "5", *train_command(job, log_folder)]
+        with open(os.path.join(job_dir, "train.log"), "a" if checkpoint else "w") as log:
+            command = ["nice", "-n", "5", *train_command(job, log_folder, checkpoint_every)]
             subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=True)
-        train_wall = time.time() - start
+        train_wall = wall_before + time.time() - start
+    elif os.path.exists(spec_path):  # trained by an earlier driver, not evaluated
+        with open(spec_path) as file:
+            train_wall = json.load(file)["train_wall_s"]
     spec = {**job.to_dict(), "model_path": model_path, "train_wall_s": train_wall, **settings}
-    with open(os.path.join(job_dir, "job.json"), "w") as file:
+    with open(spec_path, "w") as file:
         json.dump(spec, file, indent=1)
     start = time.time()
     with open(os.path.join(job_dir, "evaluate.log"), "w") as log:
         command = [sys.executable, os.path.abspath(__file__), "--evaluate", job_dir]
         subprocess.run(["nice", "-n", "5", *command], stdout=log, stderr=subprocess.STDOUT, check=True)
-    return f"{job.experiment}/{job.name}: trained in {train_wall or 0:.0f} s, evaluated in {time.time() - start:.0f} s"
+    status = f"{job.experiment}/{job.name}: trained in {train_wall or 0:.0f} s, evaluated in {time.time() - start:.0f} s"
+    if results_csv:
+        report.update_runs_csv(results_csv, job_dir)
+        status += f", row in {results_csv}"
+    return status
 
 
 def claim(job_dir: str) -> bool:
@@ -349,6 +379,17 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--recovery-episodes", type=int, default=30)
     parser.add_argument("--cert-episodes", type=int, default=50)
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=CHECKPOINT_EVERY,
+        help="steps between checkpoints of a training run (0: none); a re-run resumes from the last one",
+    )
+    parser.add_argument(
+        "--results-csv",
+        metavar="PATH",
+        help="per-run table (e.g. docs/results/runs.csv) that receives each job's row (report.py's) when it is done",
+    )
     parser.add_argument("--evaluate", metavar="JOB_DIR", help=argparse.SUPPRESS)
     parser.add_argument("--dry-run", action="store_true", help="print the jobs and their zoo commands only")
     args = parser.parse_args()
@@ -357,6 +398,8 @@ def main() -> None:
         return
     if args.experiment is None:
         parser.error("an experiment is required")
+    if args.checkpoint_every < 0:
+        parser.error(f"--checkpoint-every must be >= 0 (0: no checkpoints), got {args.checkpoint_every}")
     jobs = build_jobs(args.experiment, args.steps, tuple(args.seeds) if args.seeds else None, args.paper_budget)
     if args.groups:
         jobs = [job for job in jobs if job.group in args.groups]
@@ -369,14 +412,15 @@ def main() -> None:
     }
     if args.dry_run:
         for job in jobs:
-            print(" ".join(train_command(job, os.path.join(args.runs, job.experiment, job.name, "logs"))))
+            log_folder = os.path.join(args.runs, job.experiment, job.name, "logs")
+            print(" ".join(train_command(job, log_folder, args.checkpoint_every)))
         return
     print(f"{len(jobs)} jobs, {args.jobs} at a time, runs in {os.path.abspath(args.runs)}", flush=True)
     start = time.time()
 
     def work(job: Job) -> None:
         try:
-            status = run_job(job, args.runs, settings)
+            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv)
         except subprocess.CalledProcessError as error:
             status = f"{job.experiment}/{job.name}: FAILED ({error}); see its train.log / evaluate.log"
         print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
