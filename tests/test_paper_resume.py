@@ -41,12 +41,14 @@ resumable_train.main(sys.argv[1:], extra_callbacks=[Kill()] if {kill_at} > 0 els
 """
 
 CASES = {
+    # name: (zoo arguments, -params, --checkpoint-every, step of the kill, step of the last checkpoint before it)
     # Off-policy: checkpoints every 150 steps, killed at 380 (after the checkpoint of step 300), 500 steps.
     "lsac-cartpole": (
         ["--algo", "lsac", "--env", "CartPoleSafe-v0", "-n", "500"],
         ["learning_starts:100", "batch_size:32", "edge_batch_size:32", "policy_kwargs:dict(net_arch=[16, 16])"],
         150,
         380,
+        300,
     ),
     # On-policy: iterations of 64 steps, a checkpoint every second one, killed in the fifth iteration.
     "lcpo-cartpole": (
@@ -54,6 +56,7 @@ CASES = {
         ["n_steps:64", "batch_size:64", "policy_kwargs:dict(net_arch=[16, 16])"],
         128,
         300,
+        256,
     ),
 }
 
@@ -66,7 +69,7 @@ def train(folder: pathlib.Path, case: str, checkpoint_every: int, kill_at: int =
     :param kill_at: SIGKILL the run at this step (0: never).
     :return: The finished process.
     """
-    zoo_args, params, _, _ = CASES[case]
+    zoo_args, params = CASES[case][:2]
     args = [*zoo_args, "--seed", "3", "-f", "logs", "--eval-freq", "-1", "--num-threads", "1", "--save-replay-buffer"]
     args += ["--checkpoint-every", str(checkpoint_every), "-params", *params]
     code = CHILD.format(benchmarks=str(BENCHMARKS), kill_at=kill_at)
@@ -98,11 +101,14 @@ def tensors_equal(a: Any, b: Any, where: str) -> None:
 
 def final_state(folder: pathlib.Path, case: str) -> tuple[dict[str, Any], Any, pd.DataFrame, int, int]:
     """:return: The final model's state dicts, its replay buffer, the monitor rows, num_timesteps and _n_updates."""
-    from sb3_lyapunov.rl_zoo import algorithm_class
+    from sb3_lyapunov.rl_zoo import apply_patches
+
+    apply_patches()
+    from rl_zoo3.utils import ALGOS
 
     run = run_folder(folder, case)
     algo, env_id = CASES[case][0][1], CASES[case][0][3]
-    model = algorithm_class(algo).load(run / f"{env_id}.zip", device="cpu")
+    model = ALGOS[algo].load(run / f"{env_id}.zip", device="cpu")
     names, _ = model._get_torch_save_params()
     states = {name: model.get_parameters()[name] for name in names}
     buffer = None
@@ -115,7 +121,7 @@ def final_state(folder: pathlib.Path, case: str) -> tuple[dict[str, Any], Any, p
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_killed_and_resumed_run_equals_uninterrupted_run(case, tmp_path):
-    every, kill_at = CASES[case][2], CASES[case][3]
+    every, kill_at, last = CASES[case][2:]
     straight = train(tmp_path / "straight", case, checkpoint_every=0)
     assert straight.returncode == 0, straight.stderr[-3000:]
 
@@ -123,7 +129,6 @@ def test_killed_and_resumed_run_equals_uninterrupted_run(case, tmp_path):
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
     run = run_folder(tmp_path / "resumed", case)
     checkpoints = sorted(os.listdir(run / "checkpoints"))
-    last = (kill_at // every) * every if CASES[case][0][1] == "lsac" else (kill_at // 64) // 2 * 128
     assert checkpoints == [f"step_{last}"], "only the last complete checkpoint is kept"
     rows_at_kill = len(pd.read_csv(run / "0.monitor.csv", skiprows=1))
 
@@ -137,10 +142,12 @@ def test_killed_and_resumed_run_equals_uninterrupted_run(case, tmp_path):
     states_b, buffer_b, monitor_b, steps_b, updates_b = final_state(tmp_path / "resumed", case)
     assert (steps_a, updates_a) == (steps_b, updates_b)
     tensors_equal(states_a, states_b, "state dicts")
-    if buffer_a is not None:
-        assert buffer_a.pos == buffer_b.pos
-        for name in ("observations", "actions", "rewards", "dones", "costs"):
-            assert np.array_equal(getattr(buffer_a, name), getattr(buffer_b, name)), f"replay buffer {name}"
+    if buffer_a is not None:  # every array and counter (transitions, costs, edge flags and edge set, position)
+        for name, value in vars(buffer_a).items():
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(value, getattr(buffer_b, name)), f"replay buffer {name}"
+            elif isinstance(value, (bool, int, float)):
+                assert value == getattr(buffer_b, name), f"replay buffer {name}"
     assert len(monitor_a) > rows_at_kill > 0
     pd.testing.assert_frame_equal(monitor_a, monitor_b)
 
