@@ -21,11 +21,11 @@ Every argument but ``--checkpoint-every`` (steps between checkpoints, default 10
   training wall time so far. A checkpoint is written into ``step_<n>.tmp`` and renamed when complete (a rename is
   atomic), then older ones are removed, so a kill at any moment leaves the last complete checkpoint;
 - when invoked again with the same arguments and the latest run folder ``<f>/<algo>/<env>_<k>`` has a checkpoint
-  but no final model, resumes in that folder: the monitor file and ``progress.csv`` are cut back to their
-  checkpoint sizes (the rows of the lost steps go; the run appends the same rows again), every state above is
-  restored and training goes on for the remaining steps; a resumed run computes exactly what the uninterrupted
-  run computes (same parameters, same monitor rows; only wall-clock columns differ). Arguments or hyperparameters
-  that differ from the checkpointed run's are an error;
+  (they are removed once the final model is saved), resumes in that folder: the monitor file and ``progress.csv``
+  are cut back to the checkpoint (the rows of the lost steps go; the run appends the same rows again), every state
+  above is restored and training goes on for the remaining steps; a resumed run computes exactly what the
+  uninterrupted run computes (same parameters, same monitor rows; only wall-clock columns differ). Arguments or
+  hyperparameters that differ from the checkpointed run's are an error;
 - also writes SB3's logger output as ``<run>/progress.csv`` (beside stdout), with the values still pending at the
   end of training written as a last row, so that every update's ``train/*`` values are on file;
 - removes the checkpoints once the final model is saved.
@@ -386,9 +386,9 @@ class ResumableExperimentManager(ExperimentManager):
         self.resume: str | None = None
         latest = get_latest_run_id(self.log_path, self.env_name)
         if latest > 0 and not self.optimize_hyperparameters:
-            run_folder = os.path.join(self.log_path, f"{self.env_name}_{latest}")
-            finished = os.path.exists(os.path.join(run_folder, f"{self.env_name}.zip"))
-            self.resume = None if finished else latest_checkpoint(run_folder)
+            # Checkpoints are removed once the final model is saved: a run folder that still has one is unfinished
+            # (even with an <env>.zip: its writing may have been cut off).
+            self.resume = latest_checkpoint(os.path.join(self.log_path, f"{self.env_name}_{latest}"))
         if self.resume is not None:
             self.save_path = os.path.dirname(os.path.dirname(self.resume))
             self.params_path = f"{self.save_path}/{self.env_name}"

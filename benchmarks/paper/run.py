@@ -173,8 +173,8 @@ def run_job(
     model_path = os.path.join(run_folder, f"{job.env_id}.zip")
     spec_path = os.path.join(job_dir, "job.json")
     train_wall = None
-    if not os.path.exists(model_path):
-        checkpoint = latest_checkpoint(run_folder)
+    checkpoint = latest_checkpoint(run_folder)  # removed when the final model is saved: the run is unfinished
+    if checkpoint is not None or not os.path.exists(model_path):
         if checkpoint is None and os.path.exists(log_folder):  # interrupted before its first checkpoint: start again
             subprocess.run(["rm", "-rf", log_folder], check=True)
         # The training time of the earlier sessions up to the checkpoint (the steps after it are done again).
@@ -201,29 +201,41 @@ def run_job(
     return status
 
 
+def process_start(pid: int) -> str | None:
+    """
+    :param pid: A process id.
+    :return: The process's start time (clock ticks since boot, ``/proc/<pid>/stat``), or None if there is none.
+    """
+    try:
+        with open(f"/proc/{pid}/stat") as file:
+            return file.read().rsplit(")", 1)[1].split()[19]
+    except (FileNotFoundError, IndexError):
+        return None
+
+
 def claim(job_dir: str) -> bool:
     """
     Claim a job for this driver, so that several drivers can share one queue.
 
     :param job_dir: The job's folder.
-    :return: Whether this process now owns the job (a claim of a process that is gone is taken over).
+    :return: Whether this process now owns the job (a claim of a process that is gone is taken over, also when its
+        id now belongs to another process, e.g. after the session that ran it ended).
     """
     path = os.path.join(job_dir, "claim.pid")
+    me = f"{os.getpid()} {process_start(os.getpid())}"
     try:
         descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:
         with open(path) as file:
-            owner = int(file.read().strip() or 0)
-        if owner == os.getpid():
+            owner = file.read().split()
+        if " ".join(owner) == me:
             return True
-        try:
-            os.kill(owner, 0)
+        if owner and process_start(int(owner[0])) is not None and owner[1:] in ([], [process_start(int(owner[0]))]):
             return False
-        except ProcessLookupError:
-            os.remove(path)
-            return claim(job_dir)
+        os.remove(path)
+        return claim(job_dir)
     with os.fdopen(descriptor, "w") as file:
-        file.write(str(os.getpid()))
+        file.write(me)
     return True
 
 
