@@ -439,6 +439,12 @@ class ResumableExperimentManager(ExperimentManager):
         self.checkpoint_callback.resume_state = state
         return model
 
+    def _save_config(self, saved_hyperparams: dict[str, Any]) -> None:
+        if self.resume is None:
+            super()._save_config(saved_hyperparams)
+        else:  # the run's files stay as its first invocation wrote them (the same arguments: checked)
+            print(f"Log path: {self.save_path}")
+
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         hyperparams, saved_hyperparams = super().read_hyperparameters()
         # As given (model creation later adds entries to policy_kwargs in place).
