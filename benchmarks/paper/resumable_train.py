@@ -64,6 +64,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import configure_logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
+from sb3_lyapunov.common.logging import CostLoggerCallback
 from sb3_lyapunov.rl_zoo import apply_patches
 
 apply_patches()
@@ -231,10 +232,19 @@ class CheckpointCallback(BaseCallback):
     :param every: Steps between checkpoints (0: none).
     :param resume: The checkpoint the run resumes from, or None.
     :param invocation: The run's arguments and hyperparameters (YAML texts), recorded in each checkpoint.
+    :param callbacks: The run's callbacks (the episode-cost trackers of its ``CostLoggerCallback`` are checkpointed).
     """
 
-    def __init__(self, run_folder: str, every: int, resume: str | None, invocation: dict[str, str]) -> None:
+    def __init__(
+        self,
+        run_folder: str,
+        every: int,
+        resume: str | None,
+        invocation: dict[str, str],
+        callbacks: Sequence[BaseCallback] = (),
+    ) -> None:
         super().__init__()
+        self.callbacks = callbacks
         self.run_folder = run_folder
         self.every = every
         self.invocation = invocation
@@ -248,6 +258,8 @@ class CheckpointCallback(BaseCallback):
         if self.resume_state is not None:
             # After learn()'s set-up, right before its loop: nothing may draw a random number in between.
             restore_training_state(self.model, self.resume_state)
+            for callback, tracker in zip(self._cost_loggers(), self.resume_state["callback_trackers"], strict=True):
+                callback.tracker = tracker
             self.resume_state = None
         self.last_checkpoint = self.num_timesteps
 
@@ -259,6 +271,10 @@ class CheckpointCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+    def _cost_loggers(self) -> list[CostLoggerCallback]:
+        """:return: The run's ``CostLoggerCallback`` (the zoo's ``callback`` hyperparameter, e.g. for SAC)."""
+        return [callback for callback in self.callbacks if isinstance(callback, CostLoggerCallback)]
 
     def _on_training_end(self) -> None:
         # The last update's train/* values (an on-policy run writes them only at the next iteration's dump).
@@ -277,7 +293,9 @@ class CheckpointCallback(BaseCallback):
         if isinstance(self.model, OffPolicyAlgorithm):
             self.model.save_replay_buffer(os.path.join(tmp, "replay_buffer.pkl"))
         with open(os.path.join(tmp, "state.pkl"), "wb") as file:
-            _EnvPickler(file).dump(training_state(self.model))
+            state = training_state(self.model)
+            state["callback_trackers"] = [callback.tracker for callback in self._cost_loggers()]
+            _EnvPickler(file).dump(state)
         progress = os.path.join(self.run_folder, PROGRESS)
         if os.path.exists(progress):  # copied: SB3 rewrites the whole file when a column appears
             shutil.copyfile(progress, os.path.join(tmp, PROGRESS))
@@ -417,7 +435,9 @@ class ResumableExperimentManager(ExperimentManager):
 
     def create_callbacks(self) -> None:
         super().create_callbacks()
-        self.checkpoint_callback = CheckpointCallback(self.save_path, self.checkpoint_every, self.resume, self.invocation)
+        self.checkpoint_callback = CheckpointCallback(
+            self.save_path, self.checkpoint_every, self.resume, self.invocation, self.callbacks
+        )
         self.callbacks.append(self.checkpoint_callback)
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
