@@ -87,7 +87,7 @@ def test_loose_limit_is_a_feasible_step():
         ({"cost_limit": float("nan")}, "cost_limit"),
         ({"cost_gamma": 1.5}, "cost_gamma"),
         ({"cost_gae_lambda": 2.0}, "cost_gae_lambda"),
-        ({"cost_value_learning_rate": 0.0}, "safety_critic_learning_rate"),
+        ({"cost_value_learning_rate": 0.0}, "CPO: cost_value_learning_rate must be"),
     ],
 )
 def test_bad_hyperparameters_are_clear_errors(kwargs, match):

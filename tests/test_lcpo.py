@@ -82,7 +82,7 @@ def test_every_non_negative_output_is_non_negative(output):
         ({"gamma": 1.5}, "gamma"),
         ({"gae_lambda": -0.1}, "gae_lambda"),
         ({"learning_rate": -1e-4}, "learning_rate"),
-        ({"lyapunov_learning_rate": 0.0}, "safety_critic_learning_rate"),
+        ({"lyapunov_learning_rate": 0.0}, "LCPO: lyapunov_learning_rate must be"),
         ({"eta": -1.0}, "eta"),
         ({"policy_kwargs": {"safety_output": "linear"}}, "non-negative"),
     ],

@@ -223,7 +223,7 @@ def test_train_step_moves_lambda_with_the_sign_of_the_decrease(parameterization)
 
 def test_cold_start_is_plain_sac_and_lambda_frozen():
     env = pendulum(0.0)
-    model = small_lsac(env, actor_learning_rate=3e-4, edge_batch_size=10**6)
+    model = small_lsac(env, actor_learning_rate=3e-4, edge_batch_size=5000)  # = buffer_size, never reached here
     model.set_logger(configure(None, []))
     fill(model, 200)
     sac = SAC("MlpPolicy", env, learning_rate=3e-4, batch_size=32, policy_kwargs=SMALL, seed=0, buffer_size=5000)

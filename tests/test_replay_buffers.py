@@ -270,12 +270,22 @@ def test_every_episode_start_takes_its_reset_cost_first_one_included():
     from sb3_lyapunov import LSAC
 
     model = LSAC(
-        "MlpPolicy", ToyCostEnv(4, reset_cost_prob=1.0), buffer_size=100, learning_starts=1000, policy_kwargs={"net_arch": [8]}
+        "MlpPolicy",
+        ToyCostEnv(4, reset_cost_prob=1.0),
+        buffer_size=100,
+        batch_size=32,
+        learning_starts=1000,
+        policy_kwargs={"net_arch": [8]},
     )
     model.learn(12)
     np.testing.assert_array_equal(model.replay_buffer.in_edge[[0, 4, 8], 0], [1.0, 1.0, 1.0])
     model = LSAC(
-        "MlpPolicy", ToyCostEnv(4, reset_cost_prob=0.0), buffer_size=100, learning_starts=1000, policy_kwargs={"net_arch": [8]}
+        "MlpPolicy",
+        ToyCostEnv(4, reset_cost_prob=0.0),
+        buffer_size=100,
+        batch_size=32,
+        learning_starts=1000,
+        policy_kwargs={"net_arch": [8]},
     )
     model.learn(12)
     np.testing.assert_array_equal(model.replay_buffer.in_edge[[0, 4, 8], 0], [0.0, 0.0, 0.0])

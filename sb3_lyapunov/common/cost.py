@@ -46,9 +46,22 @@ def get_cost(info: dict[str, Any], env_name: str = "the environment") -> float:
             "constraint cost of every step. Use one of the safe environments of sb3_lyapunov, or wrap your "
             "environment with sb3_lyapunov.common.cost.CostInfoWrapper(env, cost_fn)."
         ) from None
+    return _checked_cost(raw, env_name, "step()")
+
+
+def _checked_cost(raw: Any, env_name: str, where: str) -> float:
+    """
+    :param raw: A reported ``info["cost"]``.
+    :param env_name: Name of the environment, for the message.
+    :param where: ``"step()"`` or ``"reset()"``, for the message.
+    :return: The cost as a Python float.
+    :raises ValueError: If it is negative, NaN or infinite.
+    """
     cost = float(raw)
     if not math.isfinite(cost) or cost < 0.0:
-        raise ValueError(f"{env_name} reported info[{COST_KEY!r}] = {raw!r}; the cost must be a finite number >= 0.")
+        raise ValueError(
+            f"{env_name} reported info[{COST_KEY!r}] = {raw!r} in {where}; the cost must be a finite number >= 0."
+        )
     return cost
 
 
@@ -141,10 +154,15 @@ def reset_costs(env: VecEnv) -> np.ndarray:
     The cost of the states each environment of a VecEnv was last reset to (``reset``'s ``info["cost"]``).
 
     A reset that reports no cost counts as 0 (the initial state is then outside the edge set):
-    only ``step`` infos are required to carry the cost. The infos are read from the innermost VecEnv,
-    since SB3's VecEnv wrappers (``VecNormalize``, ``VecMonitor``...) keep no copy of them.
+    only ``step`` infos are required to carry the cost. A reported cost is validated as a step's
+    (:func:`get_cost`). The infos are read from the innermost VecEnv, since SB3's VecEnv wrappers
+    (``VecNormalize``, ``VecMonitor``...) keep no copy of them.
 
     :param env: The VecEnv (possibly wrapped), after ``reset()``.
     :return: Array of shape ``(n_envs,)``.
+    :raises ValueError: If a reported cost is negative, NaN or infinite.
     """
-    return np.array([float(info.get(COST_KEY, 0.0)) for info in env.unwrapped.reset_infos], dtype=np.float32)
+    costs = [info.get(COST_KEY, 0.0) for info in env.unwrapped.reset_infos]
+    if all(type(cost) is float and 0.0 <= cost < math.inf for cost in costs):  # the common case, at no cost
+        return np.array(costs, dtype=np.float32)
+    return np.array([_checked_cost(cost, vec_env_name(env), "reset()") for cost in costs], dtype=np.float32)

@@ -23,15 +23,29 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update, update_learning_rate
 from torch import nn
-from torch.distributions import Distribution
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.cost import reset_costs, vec_env_name
-from sb3_lyapunov.common.edge import check_eta
+from sb3_lyapunov.common.distributions import SquashedDiagGaussianSwitch, StateDependentNoiseSwitch, with_arg_check_switch
 from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update_foreach
-from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier, LambdaParameterization
+from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
+from sb3_lyapunov.common.snapshot import TrainingSnapshot
+from sb3_lyapunov.common.validation import (
+    check_choice,
+    check_finite,
+    check_finite_data,
+    check_gradient_steps,
+    check_int,
+    check_interval,
+    check_learning_rate,
+    check_non_negative,
+    check_positive,
+    check_train_freq,
+    check_unit_interval,
+    describe_non_finite_buffer,
+)
 
 
 @contextmanager
@@ -65,19 +79,6 @@ def _schedule(value: float | Schedule) -> Schedule:
         from stable_baselines3.common.utils import get_schedule_fn
 
         return get_schedule_fn(value)
-
-
-def _check_positive(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value}")
-    return value
-
-
-def _check_learning_rate(name: str, value: float | Schedule) -> float | Schedule:
-    if callable(value):
-        return value
-    return _check_positive(name, value)
 
 
 class SafeSAC(CostLoggingMixin, SAC):
@@ -152,6 +153,28 @@ class SafeSAC(CostLoggingMixin, SAC):
                 f"{name} needs a cost-aware replay buffer: replay_buffer_class must be a subclass of "
                 f"sb3_lyapunov.common.replay_buffers.CostReplayBuffer, got {replay_buffer_class!r}"
             )
+        learning_rate = check_learning_rate(name, "learning_rate", learning_rate)
+        buffer_size = check_int(name, "buffer_size", buffer_size)
+        learning_starts = check_int(name, "learning_starts", learning_starts, minimum=0)
+        batch_size = check_int(name, "batch_size", batch_size)
+        tau = check_interval(name, "tau", tau, 0.0, 1.0, open_low=True)
+        gamma = check_unit_interval(name, "gamma", gamma)
+        train_freq = check_train_freq(name, train_freq)
+        gradient_steps = check_gradient_steps(name, gradient_steps)
+        target_update_interval = check_int(name, "target_update_interval", target_update_interval)
+        if isinstance(ent_coef, str):
+            if not ent_coef.startswith("auto"):
+                raise ValueError(f"{name}: ent_coef must be 'auto', 'auto_<initial value>' or a number >= 0, got {ent_coef!r}")
+        else:
+            ent_coef = check_non_negative(name, "ent_coef", ent_coef)
+        if not (isinstance(target_entropy, str) and target_entropy == "auto"):
+            target_entropy = check_finite(name, "target_entropy", target_entropy)
+        sde_sample_freq = check_int(name, "sde_sample_freq", sde_sample_freq, minimum=-1)
+        stats_window_size = check_int(name, "stats_window_size", stats_window_size)
+        lambda_parameterization = check_choice(name, "lambda_parameterization", lambda_parameterization, ("log", "linear"))
+        lambda_max = check_positive(name, "lambda_max", lambda_max)
+        lambda_low = LOG_FLOOR_RATIO * lambda_max if lambda_parameterization == "log" else 0.0
+        lambda_init = check_interval(name, "lambda_init", lambda_init, lambda_low, lambda_max)
         super().__init__(
             policy,
             env,
@@ -182,15 +205,13 @@ class SafeSAC(CostLoggingMixin, SAC):
             device=device,
             _init_setup_model=False,
         )
-        self.actor_learning_rate = _check_learning_rate("actor_learning_rate", actor_learning_rate)
-        self.eta = check_eta(eta)
-        self.lambda_max = _check_positive("lambda_max", lambda_max)
-        self.lambda_learning_rate = _check_positive("lambda_learning_rate", lambda_learning_rate)
-        self.lambda_init = float(lambda_init)
+        self.actor_learning_rate = check_learning_rate(name, "actor_learning_rate", actor_learning_rate)
+        self.eta = check_non_negative(name, "eta", eta)
+        self.lambda_max = lambda_max
+        self.lambda_learning_rate = check_positive(name, "lambda_learning_rate", lambda_learning_rate)
+        self.lambda_init = lambda_init
         self.lambda_parameterization = lambda_parameterization
         self.fused_update = bool(fused_update)
-        # Validates lambda_init against lambda_max and the parameterization before any model is built.
-        BoundedLagrangeMultiplier(self.lambda_init, self.lambda_max, self.lambda_learning_rate, lambda_parameterization)
         if _init_setup_model:
             self._setup_model()
 
@@ -213,6 +234,9 @@ class SafeSAC(CostLoggingMixin, SAC):
             self.lambda_init, self.lambda_max, self.lambda_learning_rate, self.lambda_parameterization, device=self.device
         )
         self._critic_params = [param for group in self.critic.optimizer.param_groups for param in group["params"]]
+        # The fast path switches the argument checks of this actor's distribution off (no process-global flag).
+        self.actor.action_dist = with_arg_check_switch(self.actor.action_dist)  # type: ignore[assignment]
+        self._training_snapshot = TrainingSnapshot(self)
 
     # --- episode boundaries: the edge flag of an episode's first state comes from reset's cost ---
 
@@ -228,6 +252,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         if resets_env:
             assert self.env is not None
+            check_finite_data(type(self).__name__, "at reset", observations=self._last_obs)
             # Episodes cut by this reset end here (as truncations); the new ones start from reset's cost.
             self.replay_buffer.end_episodes()
             self.replay_buffer.start_episodes(reset_costs(self.env))
@@ -242,6 +267,20 @@ class SafeSAC(CostLoggingMixin, SAC):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        next_obs = new_obs
+        if np.any(dones):
+            next_obs = np.array(new_obs, copy=True)
+            for idx in np.flatnonzero(dones):
+                if infos[idx].get("terminal_observation") is not None:
+                    next_obs[idx] = infos[idx]["terminal_observation"]
+        # new_obs is the next episode's first observation where an episode ended
+        check_finite_data(
+            type(self).__name__,
+            f"at step {self.num_timesteps}",
+            next_observations=next_obs,
+            rewards=reward,
+            observations=new_obs,
+        )
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         if np.any(dones):
             assert self.env is not None
@@ -414,40 +453,84 @@ class SafeSAC(CostLoggingMixin, SAC):
     @contextmanager
     def _update_loop(self) -> Iterator[None]:
         """
-        The block of a ``train()`` call's gradient steps. On the fast path (``fused_update``), ``torch.distributions``
-        skip their argument checks within it: each check is a host synchronisation on a GPU (SB3's Gaussian actor
-        does three per call, six per gradient step). The checks catch non-finite actor outputs; here the finite check
-        of the losses in :meth:`_record_means`, once per ``train()`` call, catches them instead.
+        The block of a ``train()`` call's gradient steps.
+
+        The model's trainable state (networks, targets, optimizers, lambda, entropy coefficient) is copied on entry
+        (:class:`~sb3_lyapunov.common.snapshot.TrainingSnapshot`); when the block raises, or when the finite check
+        of :meth:`_record_means` after it fails, the state is restored, so that no NaN/inf of a minibatch, a loss or
+        a gradient stays in the model.
+
+        On the fast path (``fused_update``), this actor's distributions skip torch's argument checks within the
+        block: each check is a host synchronisation on a GPU (SB3's Gaussian actor does three per call, six per
+        gradient step). The finite check, once per ``train()`` call, catches what they would. The switch is this
+        model's own (:mod:`sb3_lyapunov.common.distributions`): other models and threads keep their checks.
         """
-        if not self.fused_update:
-            yield
-            return
-        previous = Distribution._validate_args
-        Distribution.set_default_validate_args(False)
+        self._training_snapshot.take()
+        distribution = self.actor.action_dist
+        switch = distribution if isinstance(distribution, (SquashedDiagGaussianSwitch, StateDependentNoiseSwitch)) else None
+        if switch is not None and self.fused_update:
+            switch.validate_args = False
         try:
             yield
+        except Exception as error:
+            self._training_snapshot.restore()
+            data = self._non_finite_replay_data()
+            if data is not None:
+                raise FloatingPointError(self._failure_message(data)) from error
+            raise
         finally:
-            Distribution.set_default_validate_args(previous)
+            if switch is not None:
+                switch.validate_args = None
+
+    def _non_finite_replay_data(self) -> str | None:
+        """
+        :return: Where the replay buffer holds NaN/inf data (a slow scan, for error messages), or ``None``.
+        """
+        buffer = self.replay_buffer
+        found = describe_non_finite_buffer(buffer, buffer.buffer_size if buffer.full else buffer.pos)
+        return None if found is None else f"the replay buffer holds {found}: it comes from the data"
+
+    def _failure_message(self, first: str) -> str:
+        """
+        :param first: The first non-finite quantity.
+        :return: The message of the ``FloatingPointError`` of a failed ``train()`` call.
+        """
+        return (
+            f"{type(self).__name__}: non-finite training values in the train() call ending at update {self._n_updates}; "
+            f"the model was restored to its state before the call. First non-finite: {first}."
+        )
 
     def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
         """
-        Record the mean of each non-empty list of scalar tensors, with one host transfer for all of them.
+        Record the mean of each non-empty list of scalar tensors, after the finite check of the ``train()`` call.
 
-        :param values: Log key -> tensors collected over the gradient steps.
-        :raises FloatingPointError: If a mean is NaN or infinite (the update diverged or the data holds NaN/inf).
+        The means and the largest absolute value of the trained parameters reach the host in one transfer.
+
+        :param values: Log key -> tensors collected over the gradient steps (in the order they were computed).
+        :raises FloatingPointError: If a mean or a parameter is NaN or infinite (the data holds NaN/inf, or the update
+            diverged); the model is then restored to its state before the ``train()`` call (see :meth:`_update_loop`)
+            and the message names the first non-finite quantity.
         """
         keys = [key for key, tensors in values.items() if tensors]
-        if keys:
-            means = th.stack([th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]).tolist()
-            bad = [f"{key}={mean}" for key, mean in zip(keys, means, strict=True) if not math.isfinite(mean)]
-            if bad:
-                raise FloatingPointError(
-                    f"{type(self).__name__}: non-finite training values after update {self._n_updates} "
-                    f"({', '.join(bad)}): the networks produced NaN/inf (diverging critic, too large learning rates) "
-                    "or the replay buffer holds NaN/inf rewards, costs or observations."
-                )
-            for key, mean in zip(keys, means, strict=True):
-                self.logger.record(key, mean)
+        checks = [th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]
+        checks.append(self._training_snapshot.trained_max_abs().float())
+        *means, largest = th.stack(checks).tolist()
+        if not math.isfinite(largest) or not all(math.isfinite(mean) for mean in means):
+            damaged = self._training_snapshot.first_non_finite()
+            self._training_snapshot.restore()
+            first = self._non_finite_replay_data()
+            if first is None:
+                bad = [f"{key}={mean}" for key, mean in zip(keys, means, strict=True) if not math.isfinite(mean)]
+                if bad:
+                    first = (
+                        f"the mean {bad[0]} (all: {', '.join(bad)}); the networks produced NaN/inf "
+                        "(diverging critic, too large learning rates)"
+                    )
+                else:
+                    first = f"a non-finite gradient reached {damaged} (the losses were finite)"
+            raise FloatingPointError(self._failure_message(first))
+        for key, mean in zip(keys, means, strict=True):
+            self.logger.record(key, mean)
 
     def _expectation_over_policy(
         self, fn: Callable[[th.Tensor, int], th.Tensor], observation: np.ndarray, n_action_samples: int
@@ -463,7 +546,7 @@ class SafeSAC(CostLoggingMixin, SAC):
     # --- save / load ---
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "lagrange", "_critic_params"]
+        return [*super()._excluded_save_params(), "lagrange", "_critic_params", "_training_snapshot"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

@@ -29,11 +29,12 @@ from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector
 
 from sb3_lyapunov.common.cost import get_cost, reset_costs, vec_env_name
-from sb3_lyapunov.common.edge import check_eta, in_edge_set
+from sb3_lyapunov.common.edge import in_edge_set
 from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
+from sb3_lyapunov.common.snapshot import TrainingSnapshot
 from sb3_lyapunov.common.trust_region import (
     LineSearchPoint,
     assign_flat_parameters,
@@ -42,6 +43,16 @@ from sb3_lyapunov.common.trust_region import (
     line_search_acceptance,
     solve_fisher_system,
     solve_trust_region_dual,
+)
+from sb3_lyapunov.common.validation import (
+    check_finite_data,
+    check_int,
+    check_interval,
+    check_learning_rate,
+    check_non_negative,
+    check_positive,
+    check_unit_interval,
+    describe_non_finite_buffer,
 )
 
 SelfSafeTrustRegion = TypeVar("SelfSafeTrustRegion", bound="SafeTrustRegionAlgorithm")
@@ -67,28 +78,6 @@ class Constraint:
     value_fn: Callable[[th.Tensor], th.Tensor]
     info: dict[str, float]
     zero_gradient: bool = False
-
-
-def _check_unit_interval(name: str, value: float, *, open_right: bool = False) -> float:
-    value = float(value)
-    ok = 0.0 <= value < 1.0 if open_right else 0.0 <= value <= 1.0
-    if not (math.isfinite(value) and ok):
-        raise ValueError(f"{name} must be in [0, {'1)' if open_right else '1]'}, got {value}")
-    return value
-
-
-def _check_positive_int(name: str, value: int, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_learning_rate(name: str, value: float | Schedule) -> float | Schedule:
-    if callable(value):
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive float or a schedule (callable), got {value!r}")
-    return float(value)
 
 
 class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
@@ -138,6 +127,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     _cost_values_per_step: ClassVar[bool] = False
     #: Log key of the safety critic's loss.
     _safety_loss_key: ClassVar[str] = "train/safety_critic_loss"
+    #: The name of the safety critic's learning rate among the subclass's arguments (for error messages).
+    _safety_critic_learning_rate_name: ClassVar[str] = "safety_critic_learning_rate"
 
     def __init__(
         self,
@@ -168,28 +159,28 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        learning_rate = _check_learning_rate("learning_rate", learning_rate)
-        self.safety_critic_learning_rate = _check_learning_rate("safety_critic_learning_rate", safety_critic_learning_rate)
-        n_steps = _check_positive_int("n_steps", n_steps)
-        self.batch_size = _check_positive_int("batch_size", batch_size)
-        gamma = _check_unit_interval("gamma", gamma)
-        gae_lambda = _check_unit_interval("gae_lambda", gae_lambda)
-        self.cost_gamma = _check_unit_interval("cost_gamma", cost_gamma)
-        self.cost_gae_lambda = _check_unit_interval("cost_gae_lambda", cost_gae_lambda)
-        if not (math.isfinite(target_kl) and target_kl > 0):
-            raise ValueError(f"target_kl (the trust-region size delta) must be > 0, got {target_kl}")
-        self.target_kl = float(target_kl)
-        self.cg_max_steps = _check_positive_int("cg_max_steps", cg_max_steps)
-        if not (math.isfinite(cg_damping) and cg_damping >= 0):
-            raise ValueError(f"cg_damping must be >= 0, got {cg_damping}")
-        self.cg_damping = float(cg_damping)
-        if not 0.0 < line_search_shrinking_factor < 1.0:
-            raise ValueError(f"line_search_shrinking_factor must be in (0, 1), got {line_search_shrinking_factor}")
-        self.line_search_shrinking_factor = float(line_search_shrinking_factor)
-        self.line_search_max_iter = _check_positive_int("line_search_max_iter", line_search_max_iter)
-        self.n_critic_updates = _check_positive_int("n_critic_updates", n_critic_updates, minimum=0)
+        name = type(self).__name__
+        learning_rate = check_learning_rate(name, "learning_rate", learning_rate)
+        self.safety_critic_learning_rate = check_learning_rate(
+            name, self._safety_critic_learning_rate_name, safety_critic_learning_rate
+        )
+        n_steps = check_int(name, "n_steps", n_steps)
+        self.batch_size = check_int(name, "batch_size", batch_size)
+        gamma = check_unit_interval(name, "gamma", gamma)
+        gae_lambda = check_unit_interval(name, "gae_lambda", gae_lambda)
+        self.cost_gamma = check_unit_interval(name, "cost_gamma", cost_gamma)
+        self.cost_gae_lambda = check_unit_interval(name, "cost_gae_lambda", cost_gae_lambda)
+        self.target_kl = check_positive(name, "target_kl", target_kl)
+        self.cg_max_steps = check_int(name, "cg_max_steps", cg_max_steps)
+        self.cg_damping = check_non_negative(name, "cg_damping", cg_damping)
+        self.line_search_shrinking_factor = check_interval(
+            name, "line_search_shrinking_factor", line_search_shrinking_factor, 0.0, 1.0, open_low=True, open_high=True
+        )
+        self.line_search_max_iter = check_int(name, "line_search_max_iter", line_search_max_iter)
+        self.n_critic_updates = check_int(name, "n_critic_updates", n_critic_updates, minimum=0)
+        stats_window_size = check_int(name, "stats_window_size", stats_window_size)
         self.normalize_advantage = bool(normalize_advantage)
-        self.eta = check_eta(eta)
+        self.eta = check_non_negative(name, "eta", eta)
         self.fused_update = bool(fused_update)
         self._last_in_edge: np.ndarray | None = None
         self._episode_cost_acc: np.ndarray | None = None
@@ -241,6 +232,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
                 f"got {type(self.policy).__name__}"
             )
         self.safety_critic_lr_schedule = FloatSchedule(self.safety_critic_learning_rate)
+        self._training_snapshot = TrainingSnapshot(self)
 
     def _rollout_buffer_kwargs(self) -> dict[str, Any]:
         """
@@ -260,6 +252,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         assert self.env is not None
         n_envs = self.env.num_envs
+        if will_reset:
+            check_finite_data(type(self).__name__, "at reset", observations=self._last_obs)
         if will_reset or self._last_in_edge is None or self._last_in_edge.shape != (n_envs,):
             # e of each episode's first step: the reset state's cost
             self._last_in_edge = in_edge_set(reset_costs(self.env), self.eta).astype(np.float32)
@@ -268,7 +262,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         return result
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "safety_critic_lr_schedule"]
+        return [*super()._excluded_save_params(), "safety_critic_lr_schedule", "_training_snapshot"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", "policy.safety_critic_optimizer"], []
@@ -327,6 +321,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             self._update_info_buffer(infos, dones)
             n_steps += 1
 
+            when = f"at step {self.num_timesteps}"
+            check_finite_data(type(self).__name__, when, rewards=rewards)
             costs = np.array([get_cost(info, env_name) for info in infos], dtype=np.float32)
             next_in_edge = in_edge_set(costs, self.eta).astype(np.float32)
             next_obs = np.array(new_obs, copy=True)
@@ -342,6 +338,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
                         rewards[idx] += self.gamma * self.policy.predict_values(terminal_tensor)[0].item()  # type: ignore[arg-type]
                         terminal_critic = self.policy.predict_safety_critic(terminal_tensor)[0].item()  # type: ignore[arg-type]
                     cost_bootstraps[idx] = self.cost_gamma * terminal_critic
+            # new_obs is the next episode's first observation where an episode ended
+            check_finite_data(type(self).__name__, when, next_observations=next_obs, observations=new_obs)
 
             rollout_buffer.add(
                 self._last_obs,  # type: ignore[arg-type]
@@ -434,7 +432,49 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         return value_mean, safety_mean
 
     def train(self) -> None:
-        """Fit the critics, then take one constrained trust-region step of the policy on the collected rollout."""
+        """
+        Fit the critics, then take one constrained trust-region step of the policy on the collected rollout.
+
+        The trainable state (networks and optimizers) is copied first
+        (:class:`~sb3_lyapunov.common.snapshot.TrainingSnapshot`) and restored when the update raises or leaves a
+        NaN/inf in a parameter, so that no non-finite loss, gradient or step stays in the model.
+
+        :raises FloatingPointError: If the critics' losses or the parameters became non-finite, or the update failed
+            on NaN/inf data in the rollout buffer (the model is then as before the call).
+        """
+        self._training_snapshot.take()
+        try:
+            self._update()
+            damaged = None if math.isfinite(self._training_snapshot.trained_max_abs().item()) else self._damaged()
+            if damaged is not None:
+                raise FloatingPointError(self._failure_message(f"a non-finite gradient or step reached {damaged}"))
+        except Exception as error:
+            self._training_snapshot.restore()
+            data = describe_non_finite_buffer(self.rollout_buffer, len(self.rollout_buffer.observations))
+            if data is not None:
+                raise FloatingPointError(
+                    self._failure_message(f"the rollout buffer holds {data}: it comes from the data")
+                ) from error
+            raise
+
+    def _damaged(self) -> str:
+        """
+        :return: The first non-finite tensor of the model's state (for error messages).
+        """
+        return self._training_snapshot.first_non_finite() or "the optimizers' parameters"
+
+    def _failure_message(self, first: str) -> str:
+        """
+        :param first: The first non-finite quantity.
+        :return: The message of the ``FloatingPointError`` of a failed ``train()`` call.
+        """
+        return (
+            f"{type(self).__name__}: non-finite training values in update {self._n_updates + 1}; the model was restored "
+            f"to its state before the update. First non-finite: {first}."
+        )
+
+    def _update(self) -> None:
+        """The body of :meth:`train`: critics, objective and constraint, dual, line search, logs."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         update_learning_rate(
@@ -445,6 +485,12 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         samples: CostRolloutBufferSamples = next(self.rollout_buffer.get(batch_size=None))  # the whole batch
         # 1. Critics first: the constraint uses the freshly fitted safety critic (Lyapunov function).
         value_loss, safety_loss = self._fit_critics(samples, actor_params)
+        losses = {"train/value_loss": value_loss, self._safety_loss_key: safety_loss}
+        bad = [f"{key}={loss}" for key, loss in losses.items() if self.n_critic_updates > 0 and not math.isfinite(loss)]
+        if bad:
+            raise FloatingPointError(
+                self._failure_message(f"the mean {', '.join(bad)} (diverging critics, too large learning rates)")
+            )
 
         # 2. Objective, constraint and their gradients on the whole batch.
         actions = samples.actions

@@ -6,7 +6,6 @@ differs: the expected episode cost ``J_C(pi) <= d`` instead of the Lyapunov decr
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,7 +15,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
-from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm, _check_unit_interval
+from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm
+from sb3_lyapunov.common.validation import check_non_negative
 from sb3_lyapunov.cpo.policies import CPOPolicy
 
 SelfCPO = TypeVar("SelfCPO", bound="CPO")
@@ -69,6 +69,7 @@ class CPO(SafeTrustRegionAlgorithm):
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": CPOPolicy}
     _cost_values_per_step: ClassVar[bool] = True
     _safety_loss_key: ClassVar[str] = "train/cost_value_loss"
+    _safety_critic_learning_rate_name: ClassVar[str] = "cost_value_learning_rate"
 
     def __init__(
         self,
@@ -100,12 +101,7 @@ class CPO(SafeTrustRegionAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if isinstance(cost_limit, bool) or not isinstance(cost_limit, (int, float)) or not math.isfinite(cost_limit):
-            raise ValueError(f"cost_limit must be a finite number, got {cost_limit!r}")
-        if cost_limit < 0:
-            raise ValueError(f"cost_limit must be >= 0 (costs are non-negative), got {cost_limit}")
-        self.cost_limit = float(cost_limit)
-        _check_unit_interval("cost_gamma", cost_gamma)
+        self.cost_limit = check_non_negative(type(self).__name__, "cost_limit", cost_limit)
         super().__init__(
             policy,
             env,

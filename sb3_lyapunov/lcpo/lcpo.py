@@ -7,7 +7,6 @@ network learns.
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,11 +15,8 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
-from sb3_lyapunov.common.safe_trust_region import (
-    Constraint,
-    SafeTrustRegionAlgorithm,
-    _check_unit_interval,
-)
+from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm
+from sb3_lyapunov.common.validation import check_choice, check_positive, check_unit_interval
 from sb3_lyapunov.lcpo.policies import LCPOPolicy, SafeActorCriticPolicy
 
 SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
@@ -75,6 +71,7 @@ class LCPO(SafeTrustRegionAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": LCPOPolicy}
     _safety_loss_key: ClassVar[str] = "train/lyapunov_loss"
+    _safety_critic_learning_rate_name: ClassVar[str] = "lyapunov_learning_rate"
 
     def __init__(
         self,
@@ -106,13 +103,10 @@ class LCPO(SafeTrustRegionAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if not (math.isfinite(alpha3) and alpha3 > 0):
-            raise ValueError(f"alpha3 must be > 0, got {alpha3}")
-        if lyapunov_candidate not in ("cost", "value"):
-            raise ValueError(f"lyapunov_candidate must be 'cost' or 'value', got {lyapunov_candidate!r}")
-        self.alpha3 = float(alpha3)
-        self.lyapunov_candidate = lyapunov_candidate
-        self.safety_gamma = _check_unit_interval("safety_gamma", safety_gamma, open_right=True)
+        name = type(self).__name__
+        self.alpha3 = check_positive(name, "alpha3", alpha3)
+        self.lyapunov_candidate = check_choice(name, "lyapunov_candidate", lyapunov_candidate, ("cost", "value"))
+        self.safety_gamma = check_unit_interval(name, "safety_gamma", safety_gamma, open_high=True)
         super().__init__(
             policy,
             env,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
@@ -15,12 +16,16 @@ from torch.nn import functional as F
 
 from sb3_lyapunov.common.lagrange import LambdaParameterization
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
-from sb3_lyapunov.common.safe_sac import SafeSAC, _check_learning_rate, _check_positive, _schedule, frozen
+from sb3_lyapunov.common.safe_sac import SafeSAC, _schedule, frozen
+from sb3_lyapunov.common.validation import check_choice, check_int, check_learning_rate, check_positive
 from sb3_lyapunov.lsac.policies import LYAPUNOV_OUTPUTS, LSACPolicy, LyapunovCritic, MlpPolicy
 
 SelfLSAC = TypeVar("SelfLSAC", bound="LSAC")
 
 LYAPUNOV_CANDIDATES = ("value", "cost")
+
+#: Environment steps of training after which LSAC warns (once) that D_Delta is still too small for an edge minibatch.
+EDGE_WARNING_STEPS = 10_000
 
 
 class LSAC(SafeSAC):
@@ -144,14 +149,21 @@ class LSAC(SafeSAC):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if lyapunov_candidate not in LYAPUNOV_CANDIDATES:
-            raise ValueError(f"lyapunov_candidate must be one of {LYAPUNOV_CANDIDATES}, got {lyapunov_candidate!r}")
-        if lyapunov_output not in LYAPUNOV_OUTPUTS:
-            raise ValueError(f"lyapunov_output must be one of {LYAPUNOV_OUTPUTS}, got {lyapunov_output!r}")
-        if edge_batch_size is not None and (
-            isinstance(edge_batch_size, bool) or not isinstance(edge_batch_size, (int, np.integer)) or edge_batch_size < 1
-        ):
-            raise ValueError(f"edge_batch_size must be an integer >= 1 (or None for batch_size), got {edge_batch_size!r}")
+        name = type(self).__name__
+        check_choice(name, "lyapunov_candidate", lyapunov_candidate, LYAPUNOV_CANDIDATES)
+        check_choice(name, "lyapunov_output", lyapunov_output, LYAPUNOV_OUTPUTS)
+        if edge_batch_size is not None:
+            edge_batch_size = check_int(name, "edge_batch_size", edge_batch_size)
+            if isinstance(buffer_size, int) and edge_batch_size > buffer_size:
+                raise ValueError(
+                    f"{name}: edge_batch_size must be <= buffer_size (D_Delta is part of the replay buffer), "
+                    f"got {edge_batch_size} > {buffer_size}"
+                )
+        elif isinstance(batch_size, int) and isinstance(buffer_size, int) and batch_size > buffer_size:
+            raise ValueError(
+                f"{name}: edge_batch_size=None (batch_size) must be <= buffer_size (D_Delta is part of the replay "
+                f"buffer), got {batch_size} > {buffer_size}; set edge_batch_size"
+            )
         super().__init__(
             policy,
             env,
@@ -189,11 +201,13 @@ class LSAC(SafeSAC):
             device=device,
             _init_setup_model=False,
         )
-        self.lyapunov_learning_rate = _check_learning_rate("lyapunov_learning_rate", lyapunov_learning_rate)
-        self.edge_batch_size = None if edge_batch_size is None else int(edge_batch_size)
+        self.lyapunov_learning_rate = check_learning_rate(name, "lyapunov_learning_rate", lyapunov_learning_rate)
+        self.edge_batch_size = edge_batch_size
         self.lyapunov_candidate = lyapunov_candidate
         self.lyapunov_output = lyapunov_output
-        self.alpha3 = _check_positive("alpha3", alpha3)
+        self.alpha3 = check_positive(name, "alpha3", alpha3)
+        #: Environment steps of training (past ``learning_starts``) with D_Delta too small for an edge minibatch.
+        self.edge_steps_skipped = 0
         if _init_setup_model:
             self._setup_model()
 
@@ -209,6 +223,28 @@ class LSAC(SafeSAC):
         super()._setup_model()
         self.lyapunov_lr_schedule = _schedule(self.lyapunov_learning_rate)
         update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(1))
+
+    def _on_step(self) -> None:
+        """
+        Count (and log as ``train/edge_steps_skipped``) the environment steps of training during which D_Delta holds
+        fewer than ``edge_batch_size`` transitions, the actor trains as plain SAC and lambda is frozen; warn once
+        when they reach :data:`EDGE_WARNING_STEPS`.
+        """
+        super()._on_step()
+        edge_batch_size = self.effective_edge_batch_size
+        if self.num_timesteps <= self.learning_starts or self.replay_buffer.edge_size >= edge_batch_size:
+            return
+        before = self.edge_steps_skipped
+        self.edge_steps_skipped += self.n_envs
+        self.logger.record("train/edge_steps_skipped", self.edge_steps_skipped)
+        if before < EDGE_WARNING_STEPS <= self.edge_steps_skipped:
+            warnings.warn(
+                f"{type(self).__name__}: after {self.edge_steps_skipped} environment steps of training, the edge buffer "
+                f"D_Delta holds {self.replay_buffer.edge_size} transitions, fewer than edge_batch_size={edge_batch_size}: "
+                f"the actor trains as plain SAC and lambda stays at {self.lagrange.value.item():.4g} until it fills "
+                "(lower edge_batch_size, or eta if the costs rarely exceed it).",
+                stacklevel=2,
+            )
 
     def _create_aliases(self) -> None:
         super()._create_aliases()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
@@ -16,6 +15,7 @@ from torch.nn import functional as F
 from sb3_lyapunov.common.lagrange import LambdaParameterization
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
 from sb3_lyapunov.common.safe_sac import SafeSAC, frozen
+from sb3_lyapunov.common.validation import check_non_negative, check_unit_interval
 from sb3_lyapunov.ssac.policies import MlpPolicy, SSACPolicy
 
 SelfSSAC = TypeVar("SelfSSAC", bound="SSAC")
@@ -118,11 +118,8 @@ class SSAC(SafeSAC):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        cost_limit, cost_gamma = float(cost_limit), float(cost_gamma)
-        if not math.isfinite(cost_limit) or cost_limit < 0.0:
-            raise ValueError(f"cost_limit must be a finite number >= 0, got {cost_limit}")
-        if not 0.0 <= cost_gamma < 1.0:
-            raise ValueError(f"cost_gamma must be in [0, 1), got {cost_gamma}")
+        cost_limit = check_non_negative(type(self).__name__, "cost_limit", cost_limit)
+        cost_gamma = check_unit_interval(type(self).__name__, "cost_gamma", cost_gamma, open_high=True)
         super().__init__(
             policy,
             env,
