@@ -154,16 +154,6 @@ class LSAC(SafeSAC):
         check_choice(name, "lyapunov_output", lyapunov_output, LYAPUNOV_OUTPUTS)
         if edge_batch_size is not None:
             edge_batch_size = check_int(name, "edge_batch_size", edge_batch_size)
-            if isinstance(buffer_size, int) and edge_batch_size > buffer_size:
-                raise ValueError(
-                    f"{name}: edge_batch_size must be <= buffer_size (D_Delta is part of the replay buffer), "
-                    f"got {edge_batch_size} > {buffer_size}"
-                )
-        elif isinstance(batch_size, int) and isinstance(buffer_size, int) and batch_size > buffer_size:
-            raise ValueError(
-                f"{name}: edge_batch_size=None (batch_size) must be <= buffer_size (D_Delta is part of the replay "
-                f"buffer), got {batch_size} > {buffer_size}; set edge_batch_size"
-            )
         super().__init__(
             policy,
             env,
@@ -203,6 +193,13 @@ class LSAC(SafeSAC):
         )
         self.lyapunov_learning_rate = check_learning_rate(name, "lyapunov_learning_rate", lyapunov_learning_rate)
         self.edge_batch_size = edge_batch_size
+        if self.effective_edge_batch_size > self.buffer_size:
+            setting = f"edge_batch_size={edge_batch_size}" if edge_batch_size is not None else f"batch_size={batch_size}"
+            hint = "" if edge_batch_size is not None else " (edge_batch_size=None takes batch_size); set edge_batch_size"
+            raise ValueError(
+                f"{name}: edge_batch_size must be <= buffer_size (D_Delta is part of the replay buffer), got "
+                f"{setting} > buffer_size={buffer_size}{hint}"
+            )
         self.lyapunov_candidate = lyapunov_candidate
         self.lyapunov_output = lyapunov_output
         self.alpha3 = check_positive(name, "alpha3", alpha3)
