@@ -1,9 +1,13 @@
 """CPO: the episode-cost constraint by hand, defaults, validation, save/load, short learning runs."""
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.distributions import kl_divergence
 from torch import nn
 
 from sb3_lyapunov import CPO
@@ -120,5 +124,33 @@ def test_save_load_round_trip(tmp_path):
 )
 def test_short_learn_on_every_safe_env(env_id):
     model = small(gym.make(env_id), n_steps=128, batch_size=64, n_critic_updates=1)
-    model.learn(256)
-    assert model.logger.name_to_value["train/n_updates"] == 2
+    callback = PolicyBeforeUpdate()
+    model.learn(256, callback=callback)
+    logs = model.logger.name_to_value
+    assert logs["train/n_updates"] == 2
+    assert all(np.isfinite(logs[key]) for key in ("train/value_loss", "train/cost_value_loss", "train/constraint_value"))
+    # The last update's accepted step is inside the trust region, and the logged KL is the policy's real move.
+    assert logs["train/line_search_success"] == 1.0
+    assert 0.0 < logs["train/kl"] <= model.target_kl
+    before = copy.deepcopy(model.policy)
+    before.load_state_dict(callback.state)
+    obs = th.as_tensor(model.rollout_buffer.observations)  # the last rollout (flattened by the update)
+    with th.no_grad():
+        kl = kl_divergence(model.policy.get_distribution(obs), before.get_distribution(obs)).mean().item()
+    assert kl == pytest.approx(logs["train/kl"], rel=1e-4)
+    for network in ("value_net", "safety_critic"):  # the critics were fitted
+        moved = [
+            not th.equal(a, b)
+            for a, b in zip(getattr(model.policy, network).parameters(), getattr(before, network).parameters(), strict=True)
+        ]
+        assert any(moved), network
+
+
+class PolicyBeforeUpdate(BaseCallback):
+    """Keeps a copy of the policy's state at the end of each rollout (before its update)."""
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.state = copy.deepcopy(self.model.policy.state_dict())

@@ -63,7 +63,20 @@ def test_lyapunov_value_is_non_negative_with_shape_n():
 @pytest.mark.parametrize("output", ["relu", "softplus", "square"])
 def test_every_non_negative_output_is_non_negative(output):
     model = small(pendulum(), policy_kwargs={"safety_output": output})
-    assert (model.lyapunov_value(np.random.default_rng(1).normal(size=(50, 3)) * 5) >= 0).all()
+    critic = model.policy.safety_critic
+    layers = list(critic.net)
+    last_linear = max(i for i, layer in enumerate(layers) if isinstance(layer, nn.Linear))
+    generator = th.Generator().manual_seed(0)
+    with th.no_grad():  # a perturbed network whose last linear layer is negative on most inputs
+        for param in critic.parameters():
+            param.add_(3.0 * th.randn(param.shape, generator=generator))
+        layers[last_linear].bias.sub_(5.0)
+    obs = (np.random.default_rng(1).normal(size=(50, 3)) * 5).astype(np.float32)
+    with th.no_grad():
+        unconstrained = critic.net[: last_linear + 1](th.as_tensor(obs))
+    assert (unconstrained < 0).any(), "the inputs must make an unconstrained output negative"
+    values = model.lyapunov_value(obs)
+    assert (values >= 0).all() and (values > 0).any()
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.save_util import recursive_getattr
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_lyapunov
@@ -389,14 +390,17 @@ def test_save_load_round_trip_and_resume(tmp_path, parameterization):
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     assert loaded.lagrange.value.item() == model.lagrange.value.item()
     pairs = [
+        (model.actor, loaded.actor),
+        (model.critic, loaded.critic),
+        (model.critic_target, loaded.critic_target),
         (model.lyapunov, loaded.lyapunov),
         (model.lyapunov_target, loaded.lyapunov_target),
         (model.lagrange, loaded.lagrange),
-        (model.critic_target, loaded.critic_target),
     ]
     for mine, theirs in pairs:
         for key, value in mine.state_dict().items():
             th.testing.assert_close(value, theirs.state_dict()[key])
+    th.testing.assert_close(model.log_ent_coef, loaded.log_ent_coef)
     optimizers = ["actor.optimizer", "critic.optimizer", "lyapunov.optimizer", "lagrange.optimizer", "ent_coef_optimizer"]
     for name in optimizers:
         first, second = model, loaded
@@ -416,11 +420,27 @@ def test_save_load_round_trip_and_resume(tmp_path, parameterization):
     np.testing.assert_array_equal(loaded.replay_buffer.costs, model.replay_buffer.costs)
     for mine_idx, their_idx in zip(model.replay_buffer.edge_indices(), loaded.replay_buffer.edge_indices(), strict=True):
         np.testing.assert_array_equal(mine_idx, their_idx)
-    size_before, steps_before = loaded.replay_buffer.edge_size, loaded.num_timesteps
-    loaded.learn(200, reset_num_timesteps=False)
-    assert loaded.num_timesteps == steps_before + 200
-    assert loaded.replay_buffer.pos == (model.replay_buffer.pos + 200) % loaded.replay_buffer.buffer_size
-    assert loaded.replay_buffer.edge_size >= size_before
+
+    # Resuming is training on uninterrupted: the same environment state and seeds give the same model.
+    steps_before = model.num_timesteps
+    model.set_env(pendulum(0.0))  # a fresh environment for both (the loaded model's is new)
+    for algo in (model, loaded):
+        algo.set_random_seed(7)
+        algo.learn(200, reset_num_timesteps=False)
+    assert loaded.num_timesteps == model.num_timesteps == steps_before + 200
+    assert loaded._n_updates == model._n_updates
+    state_dicts, tensors = model._get_torch_save_params()
+    for name in [*state_dicts, *tensors]:
+        mine, theirs = recursive_getattr(model, name), recursive_getattr(loaded, name)
+        if isinstance(mine, th.Tensor):
+            th.testing.assert_close(mine, theirs, rtol=0, atol=0, msg=name)
+        else:  # modules (actor, critics, Lyapunov critic, targets, lambda) and optimizers
+            th.testing.assert_close(mine.state_dict(), theirs.state_dict(), rtol=0, atol=0, msg=name)
+    for field in ("observations", "costs", "in_edge", "next_in_edge"):
+        np.testing.assert_array_equal(getattr(model.replay_buffer, field), getattr(loaded.replay_buffer, field))
+    np.testing.assert_array_equal(
+        np.sort(model.replay_buffer.edge_indices()[0]), np.sort(loaded.replay_buffer.edge_indices()[0])
+    )
 
 
 def test_loading_a_buffer_with_another_eta_is_an_error(tmp_path):

@@ -149,9 +149,38 @@ def test_save_load_round_trip_and_resume(tmp_path):
 
 
 def test_short_learn_on_cartpole_safe():
-    model = SSAC("MlpPolicy", "CartPoleSafe-v0", learning_starts=40, batch_size=16, buffer_size=2000, policy_kwargs=SMALL)
-    model.learn(150)
-    assert model.num_timesteps == 150
+    # cost_gamma = 0: the cost critic regresses the step cost itself, which makes its progress measurable.
+    model = SSAC(
+        "MlpPolicy",
+        "CartPoleSafe-v0",
+        batch_size=64,
+        buffer_size=2000,
+        learning_rate=1e-3,
+        cost_gamma=0.0,
+        policy_kwargs=SMALL,
+        seed=0,
+    )
+    model.set_logger(configure(None, []))
+    fill(model, 300)
+    buffer = model.replay_buffer
+    obs, actions = th.as_tensor(buffer.observations[:300, 0]), th.as_tensor(buffer.actions[:300, 0])
+    costs = th.as_tensor(buffer.costs[:300])
+    assert (costs > 0).any()
+
+    def cost_error() -> float:
+        with th.no_grad():
+            return th.nn.functional.mse_loss(model.cost_critic(obs, actions)[0], costs).item()
+
+    error_before, lambda_before = cost_error(), model.lagrange.value.item()
+    initial = {name: param.detach().clone() for name, param in model.policy.named_parameters()}
+    model.learn(300, reset_num_timesteps=False)
+    assert model.num_timesteps == 600 and model._n_updates == 300
+    assert cost_error() < 0.1 * error_before, "the cost critic fits the costs"
+    moved = {name.split(".")[0] for name, param in model.policy.named_parameters() if not th.equal(param, initial[name])}
+    assert moved == {"actor", "critic", "critic_target", "cost_critic", "cost_critic_target"}
+    # Q_c(s, pi(s)) stays far below cost_limit = 0.5 on these small costs: lambda falls.
+    assert model.logger.name_to_value["train/cost_value"] < model.cost_limit
+    assert model.lagrange.value.item() < lambda_before
 
 
 def test_exported_at_package_level():
