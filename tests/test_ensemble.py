@@ -510,7 +510,8 @@ def test_fast_update_reads_the_host_once_per_train_call(algo: type, monkeypatch:
     assert per_call[True] == [1, 1], "the fast path reads the logs once per train() call, whatever the gradient steps"
     plain_one, plain_six = per_call[False]
     assert plain_six - plain_one == 5 * 6, "SB3's path: the Gaussian actor's three argument checks, twice per step"
-    assert Distribution._validate_args is True, "the argument checks are switched back on after train()"
+    assert Distribution._validate_args is True, "torch's global default is never touched"
+    assert model.actor.action_dist.validate_args is None, "the actor's own checks are back on after train()"
 
 
 @pytest.mark.parametrize("algo", [LSAC, SSAC])
