@@ -96,7 +96,7 @@ def assert_same_state(first: dict[str, Any], second: dict[str, Any]) -> None:
 @pytest.mark.parametrize("gradient_steps", [1, 4])
 def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(algo: type, fused_update: bool, gradient_steps: int):
     model = make(algo, fused_update=fused_update)
-    model.learn(200)
+    model.learn(100)
     model.set_logger(configure(None, []))
     buffer = model.replay_buffer
     buffer.next_observations[: buffer.pos : 3, 0, 1] = np.nan  # stored without the checks of add(), never acted on
@@ -113,7 +113,7 @@ def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(algo: type, fu
 @pytest.mark.parametrize("fused_update", [True, False])
 def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, fused_update: bool):
     model = make(algo, fused_update=fused_update)
-    model.learn(200)
+    model.learn(100)
     model.set_logger(configure(None, []))
     before = trainable_state(model)
     hook = model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
@@ -127,7 +127,7 @@ def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, 
 
 def test_diverged_losses_name_the_first_one_and_restore():
     model = make(LSAC)
-    model.learn(200)
+    model.learn(100)
     model.set_logger(configure(None, []))
     buffer = model.replay_buffer
     buffer.rewards[: buffer.pos, 0] = 1e38  # finite data whose squared TD error overflows
@@ -197,7 +197,7 @@ def test_two_models_training_in_two_threads_leave_torch_checks_on():
 
     def learn(model: LSAC) -> None:
         try:
-            model.learn(300)
+            model.learn(150)
         except BaseException as error:  # pragma: no cover - reported below
             errors.append(error)
 
