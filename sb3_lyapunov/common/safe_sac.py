@@ -95,9 +95,10 @@ class SafeSAC(CostLoggingMixin, SAC):
     :param fused_update: The fast update path (default), the same arithmetic as the plain one: Polyak updates of
         all target networks in two ``torch._foreach_*`` calls (bit-identical to SB3's ``polyak_update``),
         ``foreach=True`` for the policy's optimizers unless ``optimizer_kwargs`` choose (bit-identical to the
-        for-loop Adam), no argument checks of ``torch.distributions`` in the gradient steps (host synchronisations
-        on a GPU; non-finite values still raise, once per ``train()`` call, see :meth:`_update_loop`), and
-        subclass-specific savings. ``False``: SB3's plain loops.
+        for-loop Adam), no argument checks of the actor's distribution in the gradient steps (host
+        synchronisations on a GPU; this model's own switch, not torch's global default; non-finite values still
+        raise, once per ``train()`` call, see :meth:`_update_loop`), and subclass-specific savings. ``False``:
+        SB3's plain loops. On both paths a ``train()`` call that meets a NaN/inf restores the model's state.
     """
 
     replay_buffer: CostReplayBuffer  # type: ignore[assignment]
@@ -468,6 +469,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         self._training_snapshot.take()
         distribution = self.actor.action_dist
         switch = distribution if isinstance(distribution, (SquashedDiagGaussianSwitch, StateDependentNoiseSwitch)) else None
+        previous = None if switch is None else switch.validate_args
         if switch is not None and self.fused_update:
             switch.validate_args = False
         try:
@@ -480,7 +482,7 @@ class SafeSAC(CostLoggingMixin, SAC):
             raise
         finally:
             if switch is not None:
-                switch.validate_args = None
+                switch.validate_args = previous
 
     def _non_finite_replay_data(self) -> str | None:
         """

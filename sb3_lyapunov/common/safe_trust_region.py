@@ -285,7 +285,9 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         Costs come from ``info["cost"]`` (:func:`~sb3_lyapunov.common.cost.get_cost`, a ``MissingCostError`` naming the
         environment when absent). On a time-limit truncation the reward is bootstrapped with ``gamma * V(s_T)`` and
         the cost with ``cost_gamma * critic(s_T)`` (kept apart from the raw cost). The edge flag of an episode's
-        first state comes from ``reset``'s ``info["cost"]``.
+        first state comes from ``reset``'s ``info["cost"]``. NaN/inf rewards and observations (terminal ones
+        included) are refused here, naming the field, the environment and the step
+        (:func:`~sb3_lyapunov.common.validation.check_finite_data`).
 
         :param env: The training environment.
         :param callback: Callback called at every step.

@@ -165,9 +165,10 @@ def check_train_freq(owner: str, value: Any) -> int | tuple[int, str]:
     """
     if isinstance(value, tuple):
         domain = 'an integer >= 1 or a pair (n >= 1, "step" | "episode")'
-        if len(value) != 2 or value[1] not in ("step", "episode"):
+        if len(value) != 2 or getattr(value[1], "value", value[1]) not in ("step", "episode"):  # str or SB3's enum
             raise _fail(owner, "train_freq", domain, value)
-        return (check_int(owner, "train_freq[0]", value[0]), value[1])
+        check_int(owner, "train_freq[0]", value[0])
+        return value
     return check_int(owner, "train_freq", value)
 
 
