@@ -257,3 +257,199 @@ def test_fused_update_leaves_a_chosen_optimizer_implementation_alone():
     model = small(pendulum(), policy_kwargs={"optimizer_kwargs": {"foreach": False}})
     assert model.policy.optimizer_kwargs == {"foreach": False}
     assert all(group["foreach"] is False for group in model.policy.safety_critic_optimizer.param_groups)
+
+
+# ---------------------------------------------------------------- feasibility: the telescoping identity and the options
+def _cost_of(state):
+    """Cost of a 1-D state (Delta = {s > 1}); L(s) = s^2 in these tests."""
+    return max(float(state) - 1.0, 0.0)
+
+
+def _episode_batch(states, alpha3=0.2, **kwargs):
+    """
+    One episode s_0 ... s_T of a 1-D system through a CostRolloutBuffer, indexed as the package does: the cost of
+    step t is the cost of s_{t+1}, e'_t = [c_t > 0], e_t = e'_{t-1} (e_0 from reset's cost). Returns the model
+    (L(s) = s^2 instead of the network), the whole batch in time order and the costs c_0 ... c_{T-1}.
+    """
+    from gymnasium import spaces
+
+    from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer
+
+    model = small(pendulum(), alpha3=alpha3, **kwargs)
+    model.policy.predict_safety_critic = lambda obs: obs[:, 0] ** 2  # type: ignore[method-assign]
+    box = spaces.Box(-np.inf, np.inf, (1,), np.float32)
+    n_steps = len(states) - 1
+    buffer = CostRolloutBuffer(n_steps, box, box, device="cpu")
+    costs = [_cost_of(s) for s in states[1:]]
+    in_edge = float(_cost_of(states[0]) > 0)
+    for t in range(n_steps):
+        next_in_edge = float(costs[t] > 0)
+        buffer.add(
+            np.array([[states[t]]], np.float32), np.zeros((1, 1), np.float32), np.zeros(1, np.float32),
+            np.array([float(t == 0)]), th.zeros(1), th.zeros(1),
+            next_obs=np.array([[states[t + 1]]], np.float32), cost=np.array([costs[t]]),
+            in_edge=np.array([in_edge]), next_in_edge=np.array([next_in_edge]),
+        )  # fmt: skip
+        in_edge = next_in_edge
+    buffer.compute_returns_and_advantage(last_values=th.zeros(1), dones=np.array([True]))
+    buffer.compute_cost_returns_and_advantage(np.zeros(1), np.array([True]))
+    next(buffer.get())  # flattens the buffer (in random order); its arrays are then in time order (one environment)
+    samples = buffer._get_samples(np.arange(n_steps))
+    return model, samples, np.array(costs)
+
+
+def _episode_sum(model, samples, ratio=None):
+    """The sum of the constraint's terms over the decrease rows (the mean times their number), and its gradient."""
+    constraint = model._constraint(samples)
+    n = len(samples.costs)
+    ratio = th.ones(n, requires_grad=True) if ratio is None else ratio.clone().requires_grad_(True)
+    value = constraint.value_fn(ratio) * constraint.info["decrease_rows"]
+    return value.item(), th.autograd.grad(value, ratio, allow_unused=True)[0], constraint
+
+
+# s_1 ... s_3 in Delta (s > 1), entered from outside and left for good
+OUTSIDE_START = [0.5, 1.5, 2.0, 1.8, 0.7, 0.3, 0.2]
+
+
+def test_buffer_indexing_of_costs_edge_flags_and_edge_runs():
+    _, samples, costs = _episode_batch([1.5, 0.5, 2.0, 3.0, 0.5, 1.2])
+    assert np.allclose(samples.costs.numpy(), costs) and np.allclose(costs, [0, 1, 2, 0, 0.2])  # c_t = c(s_{t+1})
+    assert samples.in_edge.tolist() == [1, 0, 1, 1, 0]  # e_0 from reset's cost, then e_t = e'_{t-1}
+    assert samples.next_in_edge.tolist() == [0, 1, 1, 0, 1]
+    assert samples.edge_mask.tolist() == [1, 1, 1, 1, 1]  # ends in Delta: N = T
+    assert samples.edge_run_ids.tolist() == [0, -1, 1, 1, -1]
+
+
+@pytest.mark.parametrize("alpha3", [0.2, 1.0])
+def test_telescoping_identity_of_the_paper_condition(alpha3):
+    model, samples, costs = _episode_batch(OUTSIDE_START, alpha3=alpha3)
+    total, _, constraint = _episode_sum(model, samples)
+    n_last = 3  # N: the last row with e or e' (the step leaving Delta), s_{N+1} = 0.7 outside Delta
+    assert constraint.info["decrease_rows"] == n_last + 1
+    e = samples.in_edge.numpy()
+    # L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 sum_{t<=N} c_t e_t, with e'_N = 0 and e_0 = 0
+    identity = 0.0 - 0.0 + alpha3 * float((costs[: n_last + 1] * e[: n_last + 1]).sum())
+    assert total == pytest.approx(identity, abs=1e-5) and identity == pytest.approx(alpha3 * (1.0 + 0.8))
+    assert total > 0  # an episode that starts outside Delta violates the condition, whatever the policy
+
+
+def test_telescoping_identity_holds_on_random_episodes():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        states = list(rng.uniform(0.0, 2.5, size=rng.integers(3, 12)))
+        model, samples, costs = _episode_batch(states)
+        total, _, _constraint = _episode_sum(model, samples)
+        mask = samples.edge_mask.numpy() > 0.5
+        if not mask.any():
+            assert total == 0.0
+            continue
+        last = np.flatnonzero(mask)[-1]
+        e, e_next = samples.in_edge.numpy(), samples.next_in_edge.numpy()
+        identity = states[last + 1] ** 2 * e_next[last] - states[0] ** 2 * e[0] + 0.2 * float((costs * e)[mask].sum())
+        assert total == pytest.approx(identity, abs=1e-5)
+        if e[0] == 0:
+            assert total >= 0
+
+
+def test_in_edge_rows_sum_to_the_decrease_of_each_edge_run():
+    model, samples, _costs = _episode_batch(OUTSIDE_START, decrease_rows="in_edge")
+    total, grad, constraint = _episode_sum(model, samples, ratio=th.tensor([1.0, 1.5, 0.5, 2.0, 1.0, 1.0]))
+    assert constraint.info["decrease_rows"] == 3  # rows 1, 2, 3 start in Delta; the entry row 0 is dropped
+    # value: sum_{e=1} rho L(s') e' - L(s) + 0.2 c = 1.5 * 4 - 2.25 + 0.2 + 0.5 * 3.24 - 4 + 0.16 + 0 - 3.24 + 0
+    assert total == pytest.approx(6.0 - 2.25 + 0.2 + 1.62 - 4.0 + 0.16 - 3.24)
+    assert th.allclose(grad, th.tensor([0.0, 4.0, 3.24, 0.0, 0.0, 0.0]))
+    # at rho = 1 the run s_1 ... s_3 sums to -L(s_1) + alpha3 (c_1 + c_2 + c_3): satisfiable by leaving Delta
+    total, _, _ = _episode_sum(model, samples)
+    assert total == pytest.approx(-(1.5**2) + 0.2 * (1.0 + 0.8 + 0.0)) and total < 0
+
+
+def test_lyapunov_baseline_keeps_the_value_and_changes_the_gradient():
+    ratio = th.tensor([1.2, 1.5, 0.5, 2.0, 1.0, 1.0])
+    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge")
+    plain, grad_plain, _ = _episode_sum(model, samples, ratio)
+    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge", lyapunov_baseline=True)
+    at_one, _, _ = _episode_sum(model, samples)
+    based, grad, _ = _episode_sum(model, samples, ratio)
+    # rho (L(s') e' - L(s) e) + alpha3 c e: the rows' one-step Lyapunov differences are what rho weighs
+    assert th.allclose(grad, th.tensor([0.0, 4.0 - 2.25, 3.24 - 4.0, 0.0 - 3.24, 0.0, 0.0]))
+    assert at_one == pytest.approx(-(1.5**2) + 0.2 * 1.8)
+    assert based == pytest.approx(at_one + float(((ratio - 1) * grad).sum()))
+    assert not th.allclose(grad, grad_plain) and plain != pytest.approx(based)
+
+
+def test_run_weighting_counts_each_edge_run_once():
+    # two edge runs: s_1 s_2 (two rows) and s_4 (one row)
+    states = [0.5, 1.5, 2.0, 0.5, 1.4, 0.2]
+    model, samples, _costs = _episode_batch(states, decrease_rows="in_edge", constraint_weighting="run")
+    constraint = model._constraint(samples)
+    value = constraint.value_fn(th.ones(5)).item()
+    run_a = ((4.0 - 2.25 + 0.2 * 1.0) + (0.0 - 4.0 + 0.0)) / 2
+    run_b = 0.0 - 1.4**2 + 0.0
+    assert value == pytest.approx((run_a + run_b) / 2, abs=1e-6)
+    with pytest.raises(ValueError, match="constraint_weighting='run' needs decrease_rows='in_edge'"):
+        small(pendulum(), constraint_weighting="run")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"decrease_rows": "entry"}, "decrease_rows"),
+        ({"alpha3_schedule": "linear"}, "alpha3_schedule"),
+        ({"constraint_weighting": "episode"}, "constraint_weighting"),
+    ],
+)
+def test_bad_formulation_options_are_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        small(pendulum(), **kwargs)
+
+
+def test_alpha3_ramp_follows_the_authors_schedule():
+    model = small(pendulum(), alpha3_schedule="ramp", alpha3=0.2)
+    assert model.alpha3_current == 1e-9
+    assert model._ramp_alpha3(1e-9, costly=True) == pytest.approx(1.5e-9)
+    assert model._ramp_alpha3(1e-9, costly=False) == pytest.approx(1.01e-9)
+    assert model._ramp_alpha3(0.19, costly=True) == 0.2  # capped at alpha3
+    model.learn(256)  # pendulum is costly from its first steps: x1.5 per update
+    assert model.alpha3_current == pytest.approx(1e-9 * 1.5**2)
+    assert model.logger.name_to_value["train/alpha3"] == pytest.approx(1.5e-9)  # the alpha3 the update used
+    assert small(pendulum()).alpha3_current == 0.2  # constant schedule: Table 2's alpha3
+
+
+class _InfeasibleLCPO(LCPO):
+    """A constraint far above what the trust region can reach: every update is a recovery step."""
+
+    def _constraint(self, samples):
+        constraint = super()._constraint(samples)
+        return type(constraint)(lambda ratio: 1e3 + 1e-3 * ratio.mean(), constraint.info)
+
+
+def test_recovery_is_logged_counted_and_warned_about_once(tmp_path):
+    model = _InfeasibleLCPO("MlpPolicy", pendulum(), n_steps=64, batch_size=64, n_critic_updates=1, seed=0, device="cpu")
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    with pytest.warns(UserWarning, match=r"last 10 updates all took the recovery step.*telescope") as record:
+        model.learn(64 * 12)
+    assert sum("recovery step" in str(w.message) for w in record) == 1  # once, although 12 updates recovered
+    logs = model.logger.name_to_value
+    assert model.n_recovery_updates == 12 and model.consecutive_recovery_updates == 12 and model.recovery_warned
+    progress = (tmp_path / "progress.csv").read_text().splitlines()
+    header = progress[0].split(",")
+    assert "train/recovery_fraction" in header
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in progress[1:]]
+    rows = [row for row in rows if row["train/n_updates"]]  # SB3 dumps an iteration's logs before its update
+    assert len(rows) == 11
+    assert all(float(row["train/recovery_fraction"]) == 1.0 for row in rows)
+    # no NaN multipliers: a recovery step logs none
+    assert all(row.get("train/constraint_multiplier", "") == "" for row in rows) and "nan" not in "".join(progress)
+    assert "train/kl_multiplier" not in logs
+    # save / load keeps the counters
+    model.save(tmp_path / "lcpo.zip")
+    loaded = _InfeasibleLCPO.load(tmp_path / "lcpo.zip", env=pendulum(), device="cpu")
+    assert (loaded.n_recovery_updates, loaded.consecutive_recovery_updates, loaded.recovery_warned) == (12, 12, True)
+
+
+def test_recovery_fraction_is_zero_when_no_update_recovers():
+    env = CostInfoWrapper(gym.make("Pendulum-v1"), cost_fn=lambda obs, action, info: 0.0)
+    model = small(env)
+    model.learn(256)
+    assert model.logger.name_to_value["train/recovery_fraction"] == 0.0 and model.n_recovery_updates == 0
+    assert np.isfinite(model.logger.name_to_value["train/constraint_multiplier"])

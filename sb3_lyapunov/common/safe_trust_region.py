@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
@@ -35,6 +36,7 @@ from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
 from sb3_lyapunov.common.trust_region import (
+    DualCase,
     LineSearchPoint,
     assign_flat_parameters,
     backtracking_line_search,
@@ -50,6 +52,9 @@ SelfSafeTrustRegion = TypeVar("SelfSafeTrustRegion", bound="SafeTrustRegionAlgor
 #: constant Lyapunov function). Constraints in small units (costs of 1e-3) have small but meaningful gradients, which
 #: the solver's other cases handle; CPO's reference value 1e-8 would call them zero.
 ZERO_GRADIENT_EPS = 0.0
+
+#: Consecutive recovery updates after which a warning says the constraint is likely infeasible (once per model).
+RECOVERY_WARNING_UPDATES = 10
 
 
 @dataclass
@@ -196,6 +201,10 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self._episode_len_acc: np.ndarray | None = None
         self._rollout_episode_costs: list[float] = []
         self._rollout_episode_lengths: list[int] = []
+        #: Updates that took the recovery case (dual case 0): in all, in a row up to the last update; warned yet.
+        self.n_recovery_updates = 0
+        self.consecutive_recovery_updates = 0
+        self.recovery_warned = False
 
         super().__init__(
             policy,
@@ -398,6 +407,37 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """
         raise NotImplementedError
 
+    def _after_update(self) -> None:
+        """Called at the end of each update, after its logs (e.g. LCPO's alpha3 schedule). Nothing by default."""
+
+    def _recovery_hint(self) -> str:
+        """
+        :return: The likely cause of a long series of recovery steps and what to change (for the warning).
+        """
+        return (
+            "the linearised constraint has no feasible point in the trust region (h > 0 and h^2 / (b^T H^-1 b) >= "
+            "2 target_kl); only recovery steps are taken and the return is ignored. Check the constraint's limit."
+        )
+
+    def _count_recovery(self, case: DualCase) -> None:
+        """
+        Count the recovery updates; warn once after ``RECOVERY_WARNING_UPDATES`` in a row.
+
+        :param case: The dual case of this update.
+        """
+        if case == DualCase.RECOVERY:
+            self.n_recovery_updates += 1
+            self.consecutive_recovery_updates += 1
+        else:
+            self.consecutive_recovery_updates = 0
+        if self.consecutive_recovery_updates >= RECOVERY_WARNING_UPDATES and not self.recovery_warned:
+            self.recovery_warned = True
+            warnings.warn(
+                f"{type(self).__name__}: the last {self.consecutive_recovery_updates} updates all took the recovery "
+                f"step (dual case 0). {self._recovery_hint()}",
+                stacklevel=2,
+            )
+
     def _fit_critics(self, samples: CostRolloutBufferSamples, actor_params: list[th.nn.Parameter]) -> tuple[float, float]:
         """
         ``n_critic_updates`` epochs of minibatch updates of the value network and of the safety critic.
@@ -490,18 +530,21 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             assign_flat_parameters(actor_params, theta_k)
 
         self._n_updates += 1
+        self._count_recovery(solution.case)
         explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
         point = result.point if result.success else None
         self.logger.record("train/dual_case", int(solution.case))
         self.logger.record("train/dual_case_name", solution.case.name.lower(), exclude="tensorboard")
+        self.logger.record("train/recovery_fraction", self.n_recovery_updates / max(self._n_updates, 1))
         self.logger.record("train/constraint_value", h)
         self.logger.record("train/constraint_value_after", point.constraint if point is not None else h)
         self.logger.record("train/kl", point.kl if point is not None else 0.0)
         self.logger.record("train/policy_objective", point.objective if point is not None else objective_before)
         self.logger.record("train/line_search_steps", result.n_steps)
         self.logger.record("train/line_search_success", float(result.success))
-        self.logger.record("train/kl_multiplier", solution.kl_multiplier)
-        self.logger.record("train/constraint_multiplier", solution.constraint_multiplier)
+        if solution.case != DualCase.RECOVERY:  # a recovery step has no multipliers (NaN in the solution): not logged
+            self.logger.record("train/kl_multiplier", solution.kl_multiplier)
+            self.logger.record("train/constraint_multiplier", solution.constraint_multiplier)
         self.logger.record("train/value_loss", value_loss)
         self.logger.record(self._safety_loss_key, safety_loss)
         self.logger.record("train/explained_variance", explained_var)
@@ -514,3 +557,4 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
                 f"{type(self).__name__} update {self._n_updates}: dual case {int(solution.case)} ({solution.case.name}), "
                 f"h={h:.4g}, line search {'accepted' if result.success else 'rejected'} after {result.n_steps} step(s)"
             )
+        self._after_update()

@@ -25,6 +25,15 @@ from sb3_lyapunov.lcpo.policies import LCPOPolicy, SafeActorCriticPolicy
 
 SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
 
+#: The rows of D_Delta the decrease condition is taken over: ``"all"`` (Algorithm 2) or ``"in_edge"`` (rows with e = 1).
+DECREASE_ROWS = ("all", "in_edge")
+#: ``"constant"``: alpha3 throughout; ``"ramp"``: the authors' schedule (see :meth:`LCPO._ramp_alpha3`).
+ALPHA3_SCHEDULES = ("constant", "ramp")
+#: ``"row"``: each row of the decrease set weighs the same; ``"run"``: each edge run weighs the same.
+CONSTRAINT_WEIGHTINGS = ("row", "run")
+#: The authors' alpha3 ramp: start, factor while the last episode had a cost, factor otherwise.
+ALPHA3_RAMP_START, ALPHA3_RAMP_UP_COSTLY, ALPHA3_RAMP_UP_SAFE = 1e-9, 1.5, 1.01
+
 
 class LCPO(SafeTrustRegionAlgorithm):
     """
@@ -43,6 +52,22 @@ class LCPO(SafeTrustRegionAlgorithm):
     Defaults follow Table 2 of the paper (step size 0.01, alpha3 0.2, gamma 0.99, critic and Lyapunov learning rates
     1e-4, batch of 10 000 steps, safety discount 0.5, cost candidate).
 
+    Over one episode's part of D_Delta the terms at ``rho = 1`` telescope to
+    ``L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside
+    Delta: the paper's condition (``decrease_rows="all"``) is infeasible for any policy that enters Delta, and the
+    update is then the recovery step (``train/recovery_fraction``). The options below give feasible variants
+    (docs/lcpo.md, "Feasible formulations"):
+
+    - ``decrease_rows="in_edge"``: only the rows that start in Delta (``e = 1``). Each edge run ``s_a ... s_b``
+      then sums to ``-L(s_a) + alpha3 * sum_{t=a..b} c_t`` (plus ``L(s_{b+1})`` if the episode is cut inside Delta):
+      "while in Delta, L falls by alpha3 * c per step", satisfiable by leaving Delta quickly.
+    - ``alpha3_schedule="ramp"``: the authors' code, alpha3 from 1e-9, x1.5 after an iteration whose last episode had
+      a cost, x1.01 otherwise, capped at ``alpha3``.
+    - ``lyapunov_baseline=True``: the constraint's gradient through ``rho * (L(s') e' - L(s) e)`` (a one-step
+      Lyapunov advantage) instead of ``rho * L(s') e'``; the same value at ``rho = 1``, a lower-variance gradient.
+    - ``constraint_weighting="run"`` (with ``decrease_rows="in_edge"``): the mean over edge runs of each run's
+      mean term, so that a long stay in Delta and a short one count once each.
+
     :param policy: The policy (``"MlpPolicy"``: :class:`~sb3_lyapunov.lcpo.policies.LCPOPolicy`).
     :param env: The environment (must report ``info["cost"]``).
     :param learning_rate: Learning rate of the value network.
@@ -51,7 +76,13 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param batch_size: Minibatch size of the critic updates.
     :param gamma: Discount of the reward.
     :param gae_lambda: GAE lambda of the reward.
-    :param alpha3: ``alpha3 > 0`` of the decrease condition.
+    :param alpha3: ``alpha3 > 0`` of the decrease condition (the cap of the ``"ramp"`` schedule).
+    :param decrease_rows: ``"all"`` (the paper: every row of D_Delta) or ``"in_edge"`` (the rows with ``e = 1``).
+    :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code).
+    :param lyapunov_baseline: Whether the constraint's ratio multiplies ``L(s') e' - L(s) e`` (True) or ``L(s') e'``
+        (False, the paper).
+    :param constraint_weighting: ``"row"`` (the paper: mean over rows) or ``"run"`` (mean over edge runs; needs
+        ``decrease_rows="in_edge"``).
     :param lyapunov_candidate: ``"cost"`` or ``"value"``.
     :param safety_gamma: Discount of the ``"value"`` candidate, in ``[0, 1)``.
     :param eta: Edge-set threshold ``eta >= 0``.
@@ -87,6 +118,10 @@ class LCPO(SafeTrustRegionAlgorithm):
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
         alpha3: float = 0.2,
+        decrease_rows: str = "all",
+        alpha3_schedule: str = "constant",
+        lyapunov_baseline: bool = False,
+        constraint_weighting: str = "row",
         lyapunov_candidate: str = "cost",
         safety_gamma: float = 0.5,
         eta: float = 0.0,
@@ -110,7 +145,24 @@ class LCPO(SafeTrustRegionAlgorithm):
             raise ValueError(f"alpha3 must be > 0, got {alpha3}")
         if lyapunov_candidate not in ("cost", "value"):
             raise ValueError(f"lyapunov_candidate must be 'cost' or 'value', got {lyapunov_candidate!r}")
+        for name, value, choices in (
+            ("decrease_rows", decrease_rows, DECREASE_ROWS),
+            ("alpha3_schedule", alpha3_schedule, ALPHA3_SCHEDULES),
+            ("constraint_weighting", constraint_weighting, CONSTRAINT_WEIGHTINGS),
+        ):
+            if value not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+        if constraint_weighting == "run" and decrease_rows != "in_edge":
+            raise ValueError(
+                "constraint_weighting='run' needs decrease_rows='in_edge' (edge runs are the runs of rows with e = 1)"
+            )
         self.alpha3 = float(alpha3)
+        self.decrease_rows = decrease_rows
+        self.alpha3_schedule = alpha3_schedule
+        self.lyapunov_baseline = bool(lyapunov_baseline)
+        self.constraint_weighting = constraint_weighting
+        #: The alpha3 of the next update (below ``alpha3`` while the ``"ramp"`` schedule climbs).
+        self.alpha3_current = ALPHA3_RAMP_START if alpha3_schedule == "ramp" else self.alpha3
         self.lyapunov_candidate = lyapunov_candidate
         self.safety_gamma = _check_unit_interval("safety_gamma", safety_gamma, open_right=True)
         super().__init__(
@@ -151,24 +203,93 @@ class LCPO(SafeTrustRegionAlgorithm):
     def _safety_critic_targets(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         return samples.costs if self.lyapunov_candidate == "cost" else samples.cost_returns
 
+    def _decrease_rows(self, samples: CostRolloutBufferSamples) -> th.Tensor:
+        """
+        :param samples: The whole rollout batch.
+        :return: Boolean mask of the rows the decrease condition is taken over.
+        """
+        rows = samples.edge_mask > 0.5
+        return rows & (samples.in_edge > 0.5) if self.decrease_rows == "in_edge" else rows
+
+    def _row_weights(self, samples: CostRolloutBufferSamples, rows: th.Tensor) -> th.Tensor:
+        """
+        :param samples: The whole rollout batch.
+        :param rows: The decrease rows (non-empty).
+        :return: The weight of each selected row (they sum to 1): ``1/n``, or ``1 / (n_runs * run length)``.
+        """
+        n_rows = int(rows.sum().item())
+        if self.constraint_weighting == "row":
+            return th.full((n_rows,), 1.0 / n_rows, device=rows.device)
+        if samples.edge_run_ids is None:
+            raise ValueError("constraint_weighting='run' needs the batch's edge_run_ids (CostRolloutBuffer sets them)")
+        _, inverse, counts = th.unique(samples.edge_run_ids[rows], return_inverse=True, return_counts=True)
+        return 1.0 / (len(counts) * counts[inverse].to(th.float32))
+
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
-        in_set = samples.edge_mask > 0.5
-        n_edge = int(in_set.sum().item())
-        info = {"edge_set_size": float(n_edge), "edge_set_fraction": n_edge / max(len(in_set), 1)}
-        if n_edge == 0:
-            # Empty D_Delta: the decrease condition holds trivially (h = 0, g_L = 0).
+        in_set = self._decrease_rows(samples)
+        n_edge = int((samples.edge_mask > 0.5).sum().item())
+        n_rows = int(in_set.sum().item())
+        info = {
+            "edge_set_size": float(n_edge),
+            "edge_set_fraction": n_edge / max(len(in_set), 1),
+            "decrease_rows": float(n_rows),
+            "alpha3": self.alpha3_current,
+        }
+        if n_rows == 0:
+            # Empty D_Delta (or no row in Delta): the decrease condition holds trivially (h = 0, g_L = 0).
             return Constraint(lambda ratio: th.zeros((), device=ratio.device), info, zero_gradient=True)
         with th.no_grad():
             lyapunov_next = self.policy.predict_safety_critic(samples.next_observations[in_set])
             lyapunov_now = self.policy.predict_safety_critic(samples.observations[in_set])
-        weight_next = lyapunov_next * samples.next_in_edge[in_set]
-        baseline = ((lyapunov_now - self.alpha3 * samples.costs[in_set]) * samples.in_edge[in_set]).mean()
+        weights = self._row_weights(samples, in_set)
+        in_edge = samples.in_edge[in_set]
+        # Per row: rho * L(s') e' - (L(s) - alpha3 c) e, split into the part rho multiplies and the constant part
+        moved = lyapunov_next * samples.next_in_edge[in_set]
+        constant = (self.alpha3_current * samples.costs[in_set] - lyapunov_now) * in_edge
+        if self.lyapunov_baseline:
+            moved, constant = moved - lyapunov_now * in_edge, constant + lyapunov_now * in_edge
+        weighted_moved = weights * moved
+        offset = (weights * constant).sum()
         info["lyapunov_edge_mean"] = float(lyapunov_now.mean().item())
 
         def value_fn(ratio: th.Tensor) -> th.Tensor:
-            return (ratio[in_set] * weight_next).mean() - baseline
+            return (ratio[in_set] * weighted_moved).sum() + offset
 
         return Constraint(value_fn, info)
+
+    def _after_update(self) -> None:
+        if self.alpha3_schedule == "ramp":
+            self.alpha3_current = self._ramp_alpha3(self.alpha3_current, self._last_episode_had_cost())
+
+    def _last_episode_had_cost(self) -> bool:
+        """
+        :return: Whether the last episode that ended in this rollout had a positive cost (when none ended: whether a
+            running episode has had one so far).
+        """
+        if self._rollout_episode_costs:
+            return self._rollout_episode_costs[-1] > 0
+        assert self._episode_cost_acc is not None
+        return bool((self._episode_cost_acc > 0).any())
+
+    def _ramp_alpha3(self, alpha3: float, costly: bool) -> float:
+        """
+        One step of the authors' alpha3 schedule.
+
+        :param alpha3: The alpha3 of the update just taken.
+        :param costly: Whether the rollout's last episode had a cost.
+        :return: ``min(alpha3 * 1.5, cap)`` if costly, else ``min(alpha3 * 1.01, cap)``.
+        """
+        return min(alpha3 * (ALPHA3_RAMP_UP_COSTLY if costly else ALPHA3_RAMP_UP_SAFE), self.alpha3)
+
+    def _recovery_hint(self) -> str:
+        return (
+            f"LCPO's decrease condition (decrease_rows={self.decrease_rows!r}, alpha3={self.alpha3_current:g}, "
+            f"lyapunov_candidate={self.lyapunov_candidate!r}) is likely infeasible for this start distribution: over an "
+            "episode's part of D_Delta its terms telescope to L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t, "
+            ">= 0 for every episode that starts outside Delta, so only recovery steps are taken and the return is "
+            "ignored. Use decrease_rows='in_edge' (a decrease while in Delta, feasible by leaving Delta), or "
+            "alpha3_schedule='ramp'; see docs/lcpo.md, 'Feasible formulations'."
+        )
 
     def lyapunov_value(self, observation: np.ndarray) -> np.ndarray:
         """
