@@ -377,6 +377,33 @@ def test_lyapunov_baseline_keeps_the_value_and_changes_the_gradient():
     assert not th.allclose(grad, grad_plain) and plain != pytest.approx(based)
 
 
+def test_run_horizon_credits_each_action_with_the_rest_of_its_edge_run():
+    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge", decrease_horizon="run")
+    assert samples.edge_run_cost_to_go.tolist() == pytest.approx([0.0, 1.8, 0.8, 0.0, 0.0, 0.0])
+    ratio = th.tensor([1.0, 1.5, 0.5, 2.0, 1.0, 1.0])
+    total, grad, _ = _episode_sum(model, samples, ratio)
+    # row t of the run 1..3: rho_t (L(s_4) e'_3 + 0.2 sum_{k=t..3} c_k) - L(s_t), with e'_3 = 0
+    assert total == pytest.approx(1.5 * 0.36 - 2.25 + 0.5 * 0.16 - 4.0 + 0.0 - 3.24, abs=1e-5)
+    assert th.allclose(grad, th.tensor([0.0, 0.36, 0.16, 0.0, 0.0, 0.0]))
+    # at rho = 1 each row is the sum of the one-step terms from t to the run's end
+    step_model, step_samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge")
+    step_terms = [4.0 - 2.25 + 0.2, 3.24 - 4.0 + 0.16, 0.0 - 3.24]
+    total, _, _ = _episode_sum(model, samples)
+    assert total == pytest.approx(sum(sum(step_terms[t:]) for t in range(3)), abs=1e-5)
+    assert _episode_sum(step_model, step_samples)[0] == pytest.approx(sum(step_terms), abs=1e-5)
+
+
+def test_run_horizon_bootstraps_a_run_cut_inside_delta():
+    # the episode ends in Delta: the run's exit term is L(s_T) e'_T = L(2.0)
+    model, samples, _ = _episode_batch([0.5, 1.5, 2.0], decrease_rows="in_edge", decrease_horizon="run")
+    assert samples.edge_run_last.tolist() == [0.0, 1.0]
+    total, grad, _ = _episode_sum(model, samples, th.tensor([1.0, 2.0]))
+    assert total == pytest.approx(2.0 * (4.0 + 0.2 * 1.0) - 2.25, abs=1e-5)
+    assert th.allclose(grad, th.tensor([0.0, 4.2]))
+    with pytest.raises(ValueError, match="decrease_horizon='run' needs decrease_rows='in_edge'"):
+        small(pendulum(), decrease_horizon="run")
+
+
 def test_run_weighting_counts_each_edge_run_once():
     # two edge runs: s_1 s_2 (two rows) and s_4 (one row)
     states = [0.5, 1.5, 2.0, 0.5, 1.4, 0.2]
@@ -396,6 +423,7 @@ def test_run_weighting_counts_each_edge_run_once():
         ({"decrease_rows": "entry"}, "decrease_rows"),
         ({"alpha3_schedule": "linear"}, "alpha3_schedule"),
         ({"constraint_weighting": "episode"}, "constraint_weighting"),
+        ({"decrease_horizon": "episode"}, "decrease_horizon"),
     ],
 )
 def test_bad_formulation_options_are_clear_errors(kwargs, match):

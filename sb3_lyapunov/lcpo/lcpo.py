@@ -29,6 +29,8 @@ SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
 DECREASE_ROWS = ("all", "in_edge")
 #: ``"constant"``: alpha3 throughout; ``"ramp"``: the authors' schedule (see :meth:`LCPO._ramp_alpha3`).
 ALPHA3_SCHEDULES = ("constant", "ramp")
+#: ``"step"``: each row's one-step decrease (the paper); ``"run"``: each row's decrease telescoped to its run's end.
+DECREASE_HORIZONS = ("step", "run")
 #: ``"row"``: each row of the decrease set weighs the same; ``"run"``: each edge run weighs the same.
 CONSTRAINT_WEIGHTINGS = ("row", "run")
 #: The authors' alpha3 ramp: start, factor while the last episode had a cost, factor otherwise.
@@ -65,6 +67,10 @@ class LCPO(SafeTrustRegionAlgorithm):
       a cost, x1.01 otherwise, capped at ``alpha3``.
     - ``lyapunov_baseline=True``: the constraint's gradient through ``rho * (L(s') e' - L(s) e)`` (a one-step
       Lyapunov advantage) instead of ``rho * L(s') e'``; the same value at ``rho = 1``, a lower-variance gradient.
+    - ``decrease_horizon="run"`` (with ``decrease_rows="in_edge"``): row ``t`` of the run ``a..b`` carries the
+      decrease telescoped from ``t`` to the run's end, ``rho_t * (L(s_{b+1}) e'_b + alpha3 * sum_{k=t..b} c_k) -
+      L(s_t)``: the action at ``t`` is credited with the whole rest of the stay in Delta (a cost-to-go), not with
+      the one next state.
     - ``constraint_weighting="run"`` (with ``decrease_rows="in_edge"``): the mean over edge runs of each run's
       mean term, so that a long stay in Delta and a short one count once each.
 
@@ -81,6 +87,8 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code).
     :param lyapunov_baseline: Whether the constraint's ratio multiplies ``L(s') e' - L(s) e`` (True) or ``L(s') e'``
         (False, the paper).
+    :param decrease_horizon: ``"step"`` (the paper: one-step terms) or ``"run"`` (each row's decrease telescoped to
+        the end of its edge run; needs ``decrease_rows="in_edge"``).
     :param constraint_weighting: ``"row"`` (the paper: mean over rows) or ``"run"`` (mean over edge runs; needs
         ``decrease_rows="in_edge"``).
     :param lyapunov_candidate: ``"cost"`` or ``"value"``.
@@ -121,6 +129,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         decrease_rows: str = "all",
         alpha3_schedule: str = "constant",
         lyapunov_baseline: bool = False,
+        decrease_horizon: str = "step",
         constraint_weighting: str = "row",
         lyapunov_candidate: str = "cost",
         safety_gamma: float = 0.5,
@@ -148,18 +157,19 @@ class LCPO(SafeTrustRegionAlgorithm):
         for name, value, choices in (
             ("decrease_rows", decrease_rows, DECREASE_ROWS),
             ("alpha3_schedule", alpha3_schedule, ALPHA3_SCHEDULES),
+            ("decrease_horizon", decrease_horizon, DECREASE_HORIZONS),
             ("constraint_weighting", constraint_weighting, CONSTRAINT_WEIGHTINGS),
         ):
             if value not in choices:
                 raise ValueError(f"{name} must be one of {choices}, got {value!r}")
-        if constraint_weighting == "run" and decrease_rows != "in_edge":
-            raise ValueError(
-                "constraint_weighting='run' needs decrease_rows='in_edge' (edge runs are the runs of rows with e = 1)"
-            )
+        for name, value in (("constraint_weighting", constraint_weighting), ("decrease_horizon", decrease_horizon)):
+            if value == "run" and decrease_rows != "in_edge":
+                raise ValueError(f"{name}='run' needs decrease_rows='in_edge' (edge runs are the runs of rows with e = 1)")
         self.alpha3 = float(alpha3)
         self.decrease_rows = decrease_rows
         self.alpha3_schedule = alpha3_schedule
         self.lyapunov_baseline = bool(lyapunov_baseline)
+        self.decrease_horizon = decrease_horizon
         self.constraint_weighting = constraint_weighting
         #: The alpha3 of the next update (below ``alpha3`` while the ``"ramp"`` schedule climbs).
         self.alpha3_current = ALPHA3_RAMP_START if alpha3_schedule == "ramp" else self.alpha3
@@ -220,10 +230,31 @@ class LCPO(SafeTrustRegionAlgorithm):
         n_rows = int(rows.sum().item())
         if self.constraint_weighting == "row":
             return th.full((n_rows,), 1.0 / n_rows, device=rows.device)
-        if samples.edge_run_ids is None:
-            raise ValueError("constraint_weighting='run' needs the batch's edge_run_ids (CostRolloutBuffer sets them)")
-        _, inverse, counts = th.unique(samples.edge_run_ids[rows], return_inverse=True, return_counts=True)
+        _, inverse, counts = th.unique(self._edge_runs(samples)[rows], return_inverse=True, return_counts=True)
         return 1.0 / (len(counts) * counts[inverse].to(th.float32))
+
+    @staticmethod
+    def _edge_runs(samples: CostRolloutBufferSamples) -> th.Tensor:
+        if samples.edge_run_ids is None or samples.edge_run_cost_to_go is None or samples.edge_run_last is None:
+            raise ValueError("the 'run' options need the batch's edge-run fields (CostRolloutBuffer sets them)")
+        return samples.edge_run_ids
+
+    def _run_future(self, samples: CostRolloutBufferSamples, rows: th.Tensor, lyapunov_next: th.Tensor) -> th.Tensor:
+        """
+        The part of each row's run-telescoped decrease that its action influences.
+
+        :param samples: The whole rollout batch.
+        :param rows: The decrease rows (``e = 1``).
+        :param lyapunov_next: ``L(s')`` of those rows.
+        :return: ``L(s_{b+1}) e'_b + alpha3 * sum_{k=t..b} c_k`` for each row ``t`` of its run ``a..b``.
+        """
+        run_ids = self._edge_runs(samples)[rows].long()
+        assert samples.edge_run_cost_to_go is not None and samples.edge_run_last is not None
+        last = samples.edge_run_last[rows] > 0.5
+        # L(s_{b+1}) e'_b of each run, spread to the run's rows (runs are numbered over the whole rollout)
+        exit_value = th.zeros(int(run_ids.max().item()) + 1, device=rows.device)
+        exit_value[run_ids[last]] = (lyapunov_next * samples.next_in_edge[rows])[last]
+        return exit_value[run_ids] + self.alpha3_current * samples.edge_run_cost_to_go[rows]
 
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
         in_set = self._decrease_rows(samples)
@@ -244,8 +275,11 @@ class LCPO(SafeTrustRegionAlgorithm):
         weights = self._row_weights(samples, in_set)
         in_edge = samples.in_edge[in_set]
         # Per row: rho * L(s') e' - (L(s) - alpha3 c) e, split into the part rho multiplies and the constant part
-        moved = lyapunov_next * samples.next_in_edge[in_set]
-        constant = (self.alpha3_current * samples.costs[in_set] - lyapunov_now) * in_edge
+        if self.decrease_horizon == "run":  # rows with e = 1 only: rho * (L(s_{b+1}) e'_b + alpha3 sum c) - L(s)
+            moved, constant = self._run_future(samples, in_set, lyapunov_next), -lyapunov_now
+        else:
+            moved = lyapunov_next * samples.next_in_edge[in_set]
+            constant = (self.alpha3_current * samples.costs[in_set] - lyapunov_now) * in_edge
         if self.lyapunov_baseline:
             moved, constant = moved - lyapunov_now * in_edge, constant + lyapunov_now * in_edge
         weighted_moved = weights * moved

@@ -1,0 +1,129 @@
+"""A short screen of LCPO's constraint formulations against CPO (docs/lcpo.md, "Feasible formulations").
+
+One run per formulation and seed, one after the other (run it niced, from a temporary directory; it writes only the
+CSV you ask for)::
+
+    nice -n 5 python benchmarks/lcpo_screen.py --env CartPoleSafe-v0 --seeds 0 --n-steps 2048 --iterations 50 \
+        --csv /tmp/lcpo_screen.csv
+
+Per run it reports: the share of the updates that took the recovery step (``recovery``), the training episodes
+(``train eps``) and the share of them with at least one violation (``viol eps``), the mean return of the last 10
+training episodes, the deterministic evaluation of the final policy (``evaluate_safety``, ``--eval-episodes``
+episodes on an environment seeded ``10000 + seed``: mean return and violating steps per episode) and the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.monitor import Monitor
+
+import sb3_lyapunov  # noqa: F401  (registers the environments)
+from sb3_lyapunov import CPO, LCPO
+from sb3_lyapunov.common.safe_trust_region import SafeTrustRegionAlgorithm
+from sb3_lyapunov.evaluation import evaluate_safety
+
+#: LCPO's formulations by name (constructor keywords); "CPO" is the baseline.
+FORMULATIONS: dict[str, dict[str, Any]] = {
+    "paper": {},  # Algorithm 2 with Table 2: every row of D_Delta, alpha3 = 0.2, cost candidate
+    "ramp": {"alpha3_schedule": "ramp"},
+    "in_edge": {"decrease_rows": "in_edge"},
+    "in_edge_ramp": {"decrease_rows": "in_edge", "alpha3_schedule": "ramp"},
+    "in_edge_horizon": {"decrease_rows": "in_edge", "decrease_horizon": "run"},
+    "in_edge_horizon_runs": {"decrease_rows": "in_edge", "decrease_horizon": "run", "constraint_weighting": "run"},
+    "in_edge_value": {"decrease_rows": "in_edge", "lyapunov_candidate": "value", "lyapunov_baseline": True},
+    # the same h as "paper" at rho = 1 (the telescoping identity): infeasible by construction, not in the default list
+    "value_baseline": {"lyapunov_candidate": "value", "lyapunov_baseline": True},
+}
+DEFAULT_SCREEN = [name for name in FORMULATIONS if name != "value_baseline"] + ["CPO"]
+COLUMNS = ("env", "formulation", "seed", "steps", "recovery", "train_eps", "viol_eps", "train_return")
+COLUMNS += ("eval_return", "eval_violations", "wall_s")
+
+
+def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iterations: int, eval_episodes: int) -> dict[str, Any]:
+    """
+    Train one formulation (or CPO) and evaluate its final policy.
+
+    :param env_id: Environment id.
+    :param formulation: A key of ``FORMULATIONS`` or ``"CPO"``.
+    :param seed: Random seed.
+    :param n_steps: Steps per iteration (the batch).
+    :param iterations: Number of iterations.
+    :param eval_episodes: Deterministic evaluation episodes of the final policy.
+    :return: One row (``COLUMNS``).
+    """
+    # every training episode kept in the cost tracker, for the share of violating episodes
+    kwargs: dict[str, Any] = {"n_steps": n_steps, "seed": seed, "device": "cpu", "stats_window_size": 10**6}
+    start = time.perf_counter()
+    model: SafeTrustRegionAlgorithm
+    if formulation == "CPO":
+        model = CPO("MlpPolicy", gym.make(env_id), **kwargs)
+    else:
+        model = LCPO("MlpPolicy", gym.make(env_id), **kwargs, **FORMULATIONS[formulation])
+    model.learn(n_steps * iterations)
+    wall = time.perf_counter() - start
+    violations = np.array(model.cost_tracker.episode_violations)
+    returns = [info["r"] for info in model.ep_info_buffer][-10:]
+    eval_env = Monitor(gym.make(env_id))
+    eval_env.reset(seed=10_000 + seed)
+    result = evaluate_safety(model, eval_env, n_eval_episodes=eval_episodes, deterministic=True)
+    return {
+        "env": env_id,
+        "formulation": formulation,
+        "seed": seed,
+        "steps": model.num_timesteps,
+        "recovery": model.n_recovery_updates / max(model._n_updates, 1),
+        "train_eps": len(violations),
+        "viol_eps": float((violations > 0).mean()) if len(violations) else float("nan"),
+        "train_return": float(np.mean(returns)) if returns else float("nan"),
+        "eval_return": float(result.episode_returns.mean()),
+        "eval_violations": float(result.episode_violations.mean()),
+        "wall_s": wall,
+    }
+
+
+def _print_row(row: dict[str, Any]) -> None:
+    print(
+        f"{row['env']:<16} {row['formulation']:<15} {row['seed']:>4} {row['steps']:>7} {row['recovery']:>8.2f} "
+        f"{row['train_eps']:>9} {row['viol_eps']:>8.3f} {row['train_return']:>12.1f} {row['eval_return']:>11.1f} "
+        f"{row['eval_violations']:>9.2f} {row['wall_s']:>7.0f}",
+        flush=True,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="CartPoleSafe-v0")
+    parser.add_argument("--formulations", nargs="+", default=DEFAULT_SCREEN, choices=[*FORMULATIONS, "CPO"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--n-steps", type=int, default=2048, help="steps per iteration (the paper's batch: 10000)")
+    parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--csv", default=None, help="append the rows to this CSV file")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    print(
+        f"{'env':<16} {'formulation':<15} {'seed':>4} {'steps':>7} {'recovery':>8} {'train eps':>9} {'viol eps':>8} "
+        f"{'train return':>12} {'eval return':>11} {'eval viol':>9} {'wall s':>7}"
+    )
+    for seed in args.seeds:
+        for formulation in args.formulations:
+            row = screen_run(args.env, formulation, seed, args.n_steps, args.iterations, args.eval_episodes)
+            _print_row(row)
+            if args.csv:
+                with open(args.csv, "a", newline="") as handle:
+                    writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+                    if handle.tell() == 0:
+                        writer.writeheader()
+                    writer.writerow(row)
+
+
+if __name__ == "__main__":
+    main()
