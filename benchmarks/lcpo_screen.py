@@ -6,7 +6,8 @@ CSV you ask for)::
     nice -n 5 python benchmarks/lcpo_screen.py --env CartPoleSafe-v0 --seeds 0 --n-steps 2048 --iterations 50 \
         --csv /tmp/lcpo_screen.csv
 
-Per run it reports: the share of the updates that took the recovery step (``recovery``), the training episodes
+Per run it reports: the share of the updates that took the recovery step (``recovery``; ``last 10``: of the last
+10 updates), LCPO's alpha3 at the end (``alpha3``, below the cap while the ramp climbs), the training episodes
 (``train eps``) and the share of them with at least one violation (``viol eps``), the mean return of the last 10
 training episodes, the deterministic evaluation of the final policy (``evaluate_safety``, ``--eval-episodes``
 episodes on an environment seeded ``10000 + seed``: mean return and violating steps per episode) and the wall time.
@@ -23,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
@@ -43,8 +45,24 @@ FORMULATIONS: dict[str, dict[str, Any]] = {
     "value_baseline": {"lyapunov_candidate": "value", "lyapunov_baseline": True},
 }
 DEFAULT_SCREEN = [name for name in FORMULATIONS if name != "value_baseline"] + ["CPO"]
-COLUMNS = ("env", "formulation", "seed", "steps", "recovery", "train_eps", "viol_eps", "train_return")
-COLUMNS += ("eval_return", "eval_violations", "wall_s")
+COLUMNS = ("env", "formulation", "seed", "steps", "recovery", "recovery_last10", "alpha3_end", "train_eps", "viol_eps")
+COLUMNS += ("train_return", "eval_return", "eval_violations", "wall_s")
+
+
+class DualCases(BaseCallback):
+    """The dual case of every update (read when the next rollout starts, before SB3 clears the logs)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.cases: list[int] = []
+
+    def _on_rollout_start(self) -> None:
+        case = self.model.logger.name_to_value.get("train/dual_case")
+        if self.model._n_updates > len(self.cases) and case is not None:
+            self.cases.append(int(case))
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iterations: int, eval_episodes: int) -> dict[str, Any]:
@@ -67,8 +85,10 @@ def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iteration
         model = CPO("MlpPolicy", gym.make(env_id), **kwargs)
     else:
         model = LCPO("MlpPolicy", gym.make(env_id), **kwargs, **FORMULATIONS[formulation])
-    model.learn(n_steps * iterations)
+    cases = DualCases()
+    model.learn(n_steps * iterations, callback=cases)
     wall = time.perf_counter() - start
+    cases._on_rollout_start()  # the last update's case
     violations = np.array(model.cost_tracker.episode_violations)
     returns = [info["r"] for info in model.ep_info_buffer][-10:]
     eval_env = Monitor(gym.make(env_id))
@@ -80,6 +100,8 @@ def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iteration
         "seed": seed,
         "steps": model.num_timesteps,
         "recovery": model.n_recovery_updates / max(model._n_updates, 1),
+        "recovery_last10": float(np.mean([case == 0 for case in cases.cases[-10:]])),
+        "alpha3_end": getattr(model, "alpha3_current", float("nan")),
         "train_eps": len(violations),
         "viol_eps": float((violations > 0).mean()) if len(violations) else float("nan"),
         "train_return": float(np.mean(returns)) if returns else float("nan"),
@@ -91,7 +113,8 @@ def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iteration
 
 def _print_row(row: dict[str, Any]) -> None:
     print(
-        f"{row['env']:<16} {row['formulation']:<15} {row['seed']:>4} {row['steps']:>7} {row['recovery']:>8.2f} "
+        f"{row['env']:<16} {row['formulation']:<20} {row['seed']:>4} {row['steps']:>7} {row['recovery']:>8.2f} "
+        f"{row['recovery_last10']:>8.2f} {row['alpha3_end']:>9.2g} "
         f"{row['train_eps']:>9} {row['viol_eps']:>8.3f} {row['train_return']:>12.1f} {row['eval_return']:>11.1f} "
         f"{row['eval_violations']:>9.2f} {row['wall_s']:>7.0f}",
         flush=True,
@@ -110,7 +133,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     print(
-        f"{'env':<16} {'formulation':<15} {'seed':>4} {'steps':>7} {'recovery':>8} {'train eps':>9} {'viol eps':>8} "
+        f"{'env':<16} {'formulation':<20} {'seed':>4} {'steps':>7} {'recovery':>8} {'last 10':>8} {'alpha3':>9} "
+        f"{'train eps':>9} {'viol eps':>8} "
         f"{'train return':>12} {'eval return':>11} {'eval viol':>9} {'wall s':>7}"
     )
     for seed in args.seeds:

@@ -454,7 +454,7 @@ class _InfeasibleLCPO(LCPO):
 def test_recovery_is_logged_counted_and_warned_about_once(tmp_path):
     model = _InfeasibleLCPO("MlpPolicy", pendulum(), n_steps=64, batch_size=64, n_critic_updates=1, seed=0, device="cpu")
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    with pytest.warns(UserWarning, match=r"last 10 updates all took the recovery step.*telescope") as record:
+    with pytest.warns(UserWarning, match=r"last 10 updates all took the recovery step.*telescope.*ramp") as record:
         model.learn(64 * 12)
     assert sum("recovery step" in str(w.message) for w in record) == 1  # once, although 12 updates recovered
     logs = model.logger.name_to_value

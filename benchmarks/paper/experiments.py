@@ -232,3 +232,47 @@ def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[J
     :return: The jobs.
     """
     return lsac_investigation("investigate_budget", f"lsac_{steps // 1000}k", (), steps, seeds)
+
+
+#: The final on-policy comparison (issue 14): budgets at which CPO learns, batch 10 000 (the zoo files' default).
+FINAL_ON_POLICY_STEPS: dict[str, int] = {"CartPoleSafe-v0": 600_000, "PointCircle-v0": 500_000}
+FINAL_ON_POLICY_SEEDS = (0, 1, 2, 3, 4)
+#: LCPO's recommended formulation (docs/lcpo.md, "Feasible formulations"), spelled out so that the runs keep it
+#: whatever LCPO's defaults become.
+LCPO_RECOMMENDED: tuple[tuple[str, str], ...] = (("decrease_rows", "'in_edge'"), ("alpha3_schedule", "'ramp'"))
+#: The paper's exact LCPO (Algorithm 2, Table 2): every row of D_Delta, constant alpha3 = 0.2, cost candidate.
+LCPO_PAPER: tuple[tuple[str, str], ...] = (
+    ("decrease_rows", "'all'"),
+    ("alpha3_schedule", "'constant'"),
+    ("alpha3", "0.2"),
+    ("lyapunov_candidate", "'cost'"),
+)
+
+
+def on_policy_final(
+    env_id: str,
+    steps: int | None = None,
+    seeds: tuple[int, ...] = FINAL_ON_POLICY_SEEDS,
+    paper_seeds: tuple[int, ...] = (0,),
+    experiment: str | None = None,
+) -> list[Job]:
+    """
+    The final LCPO vs CPO comparison (claim (b)): LCPO's recommended formulation (group ``lcpo``) and CPO
+    (``cpo``) on every seed, the paper's exact LCPO (``lcpo_paper``) on ``paper_seeds``.
+
+    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param steps: Training steps per run (``None``: ``FINAL_ON_POLICY_STEPS``).
+    :param seeds: Seeds of ``lcpo`` and ``cpo``.
+    :param paper_seeds: Seeds of ``lcpo_paper``.
+    :param experiment: Experiment name (default ``onpolicy_<env>``, as the CPU-scale runs: use another runs folder).
+    :return: The jobs, seed-major.
+    """
+    name = experiment or f"onpolicy_{env_id}"
+    n = steps or FINAL_ON_POLICY_STEPS[env_id]
+    jobs: list[Job] = []
+    for seed in seeds:
+        jobs.append(Job(name, "lcpo", "lcpo", env_id, seed, n, hyperparams=LCPO_RECOMMENDED, certificate=True))
+        jobs.append(Job(name, "cpo", "cpo", env_id, seed, n))
+        if seed in paper_seeds:
+            jobs.append(Job(name, "lcpo_paper", "lcpo", env_id, seed, n, hyperparams=LCPO_PAPER, certificate=True))
+    return jobs

@@ -51,6 +51,7 @@ from experiments import (
     lyapunov_output_point_circle,
     off_policy,
     on_policy,
+    on_policy_final,
 )
 
 ENVS = {
@@ -71,6 +72,7 @@ CPU_STEPS = {
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
+EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -102,6 +104,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return lyapunov_output(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "investigate-lyapunov-output-pc":
         return lyapunov_output_point_circle(steps or CPU_STEPS[("off", "PointCircle-v0")], seeds or SEEDS)
+    if name.startswith("onpolicy-") and name.endswith("-final"):
+        final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
+        return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))

@@ -316,13 +316,23 @@ class LCPO(SafeTrustRegionAlgorithm):
         return min(alpha3 * (ALPHA3_RAMP_UP_COSTLY if costly else ALPHA3_RAMP_UP_SAFE), self.alpha3)
 
     def _recovery_hint(self) -> str:
-        return (
+        setting = (
             f"LCPO's decrease condition (decrease_rows={self.decrease_rows!r}, alpha3={self.alpha3_current:g}, "
-            f"lyapunov_candidate={self.lyapunov_candidate!r}) is likely infeasible for this start distribution: over an "
-            "episode's part of D_Delta its terms telescope to L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t, "
-            ">= 0 for every episode that starts outside Delta, so only recovery steps are taken and the return is "
-            "ignored. Use decrease_rows='in_edge' (a decrease while in Delta, feasible by leaving Delta), or "
-            "alpha3_schedule='ramp'; see docs/lcpo.md, 'Feasible formulations'."
+            f"lyapunov_candidate={self.lyapunov_candidate!r})"
+        )
+        if self.decrease_rows == "all":
+            return (
+                f"{setting} is likely infeasible for this start distribution: over an episode's part of D_Delta its "
+                "terms telescope to L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t, >= 0 for every episode "
+                "that starts outside Delta, so only recovery steps are taken and the return is ignored. Use "
+                "alpha3_schedule='ramp' (with decrease_rows='in_edge', a decrease while in Delta); see docs/lcpo.md, "
+                "'Feasible formulations'."
+            )
+        return (
+            f"{setting} is likely out of reach of one trust-region step: each edge run s_a ... s_b sums to "
+            "L(s_{b+1}) e'_b - L(s_a) + alpha3 * sum_t c_t, > 0 while the policy stays in Delta longer than "
+            "L(s_a) / (alpha3 c) steps or episodes end inside Delta, and one action barely changes L(s'). Use "
+            "alpha3_schedule='ramp' or a smaller alpha3; see docs/lcpo.md, 'Feasible formulations'."
         )
 
     def lyapunov_value(self, observation: np.ndarray) -> np.ndarray:
