@@ -481,3 +481,9 @@ def test_recovery_fraction_is_zero_when_no_update_recovers():
     model.learn(256)
     assert model.logger.name_to_value["train/recovery_fraction"] == 0.0 and model.n_recovery_updates == 0
     assert np.isfinite(model.logger.name_to_value["train/constraint_multiplier"])
+
+
+def test_recovery_hint_names_the_cause_of_the_formulation():
+    assert "telescope" in small(pendulum())._recovery_hint()
+    hint = small(pendulum(), decrease_rows="in_edge")._recovery_hint()
+    assert "each edge run" in hint and "telescope" not in hint
