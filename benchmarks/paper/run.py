@@ -40,6 +40,7 @@ from experiments import (
     CERT_START_OUTSIDE,
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
+    SCREEN_STEPS,
     SEEDS,
     START_OUTSIDE_MAGNITUDES,
     Job,
@@ -52,6 +53,7 @@ from experiments import (
     off_policy,
     on_policy,
     on_policy_final,
+    screen,
 )
 
 ENVS = {
@@ -73,6 +75,7 @@ EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
 EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
+EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -107,6 +110,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("onpolicy-") and name.endswith("-final"):
         final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
         return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
+    if name.startswith("screen-"):
+        _, algo, short = name.split("-")
+        return screen(algo, ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
     if name == "ablation":
         n = steps or CPU_STEPS["ablation"]
         return ablation_safe_x(n, seeds or (0,))
