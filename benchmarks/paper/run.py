@@ -56,6 +56,7 @@ from experiments import (
     lyapunov_output_point_circle,
     off_policy,
     on_policy,
+    on_policy_final,
     screen,
 )
 from resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
@@ -78,6 +79,7 @@ CPU_STEPS = {
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
+EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 
 
@@ -110,6 +112,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return lyapunov_output(steps or CPU_STEPS[("off", "CartPoleSafe-v0")], seeds or SEEDS)
     if name == "investigate-lyapunov-output-pc":
         return lyapunov_output_point_circle(steps or CPU_STEPS[("off", "PointCircle-v0")], seeds or SEEDS)
+    if name.startswith("onpolicy-") and name.endswith("-final"):
+        final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
+        return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
     if name.startswith("screen-"):
         _, algo, short = name.split("-")
         return screen(algo, ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
