@@ -167,7 +167,7 @@ def test_callback_logs_saves_arrays_and_best_safe_model(tmp_path, monkeypatch):
     np.testing.assert_allclose(data["results"][:, 0], [-15.0, -7.5, -8.25, 15.0], rtol=1e-6)
     progress = pd.read_csv(tmp_path / "log" / "progress.csv")
     np.testing.assert_allclose(progress["eval/mean_ep_cost"], [6.0, 0.5, 0.95, 0.0], rtol=1e-6)
-    np.testing.assert_allclose(progress["eval/mean_violations"], [2.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(progress["eval/mean_ep_violations"], [2.0, 0.0, 0.0, 0.0])
 
 
 def test_no_best_safe_model_while_every_evaluation_is_unsafe(tmp_path, monkeypatch):

@@ -30,6 +30,17 @@ import sb3_lyapunov_zoo_hook
 from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.envs import SAFE_ENVS
 from sb3_lyapunov.rl_zoo import ZOO_ALGOS, apply_patches, default_config, hyperparams_file, patch_exp_manager
+from sb3_lyapunov.rl_zoo.callbacks import (
+    COST_ATTR,
+    COST_LIMIT_KEY,
+    LIMIT_ATTR,
+    OVER_LIMIT_ATTR,
+    VIOLATIONS_ATTR,
+    ZooEvalCallback,
+    ZooTrialEvalCallback,
+    check_cost_limit,
+    cost_aware_objective_value,
+)
 from sb3_lyapunov.rl_zoo.hyperparams_opt import (
     HYPERPARAMS_CONVERTER,
     convert_params,
@@ -55,22 +66,38 @@ TABLE_1 = {
 }
 TRAIN = ["-m", "rl_zoo3.train", "--env", "CartPoleSafe-v0"]
 FAST = ["-n", "64", "--eval-freq", "-1", "--n-eval-envs", "1", "--num-threads", "1", "--seed", "0", "-f", "logs"]
+# Tiny settings per algorithm (one LCPO/CPO iteration of 64 steps instead of the file's 10 000).
+TINY = {
+    "lsac": ["learning_starts:16"],
+    "ssac": ["learning_starts:16"],
+    "sac": ["learning_starts:16"],
+    "lcpo": ["n_steps:64", "batch_size:64"],
+    "cpo": ["n_steps:64", "batch_size:64"],
+}
+EVAL = ["--eval-freq", "32", "--eval-episodes", "2"]
+SAFETY_ARRAYS = {"timesteps", "results", "ep_lengths", "costs", "violations"}
 
 
 def load_yml(algo: str) -> dict[str, Any]:
     return yaml.safe_load(hyperparams_file(algo).read_text(encoding="utf-8"))
 
 
-def run_python(args: list[str], cwd: Path, disable_hook: bool = False, timeout: int = 600) -> subprocess.CompletedProcess:
-    """Run ``python <args>`` in a fresh interpreter; fail with its output when it fails."""
-    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", sb3_lyapunov_zoo_hook.DISABLE_ENV_VAR)}
+def run_python(
+    args: list[str], cwd: Path, disable_hook: bool = False, timeout: int = 600, returncode: int = 0
+) -> subprocess.CompletedProcess:
+    """
+    Run ``python <args>`` in a fresh interpreter; fail with its output when it fails.
+
+    ``PYTHONPATH`` is kept: where it points at a checkout, the subprocess tests that checkout.
+    """
+    env = {key: value for key, value in os.environ.items() if key != sb3_lyapunov_zoo_hook.DISABLE_ENV_VAR}
     env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     if disable_hook:
         env[sb3_lyapunov_zoo_hook.DISABLE_ENV_VAR] = "1"
     proc = subprocess.run(
         [sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False
     )
-    assert proc.returncode == 0, f"{args} failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    assert proc.returncode == returncode, f"{args} exited {proc.returncode}:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
     return proc
 
 
@@ -370,8 +397,9 @@ def test_hook_registers_at_startup_without_torch_and_env_var_disables_it(tmp_pat
 def trained_lsac(tmp_path_factory) -> Path:
     """`python -m rl_zoo3.train --algo lsac --env CartPoleSafe-v0` with no flag beyond speed-ups."""
     cwd = tmp_path_factory.mktemp("zoo_train")
-    proc = run_python([*TRAIN, "--algo", "lsac", *FAST, "-params", "learning_starts:16"], cwd)
+    proc = run_python([*TRAIN, "--algo", "lsac", *FAST, *EVAL, "-params", *TINY["lsac"]], cwd)
     assert "zoo_hyperparams" in proc.stdout and "lsac.yml" in proc.stdout
+    (cwd / "train_stdout.txt").write_text(proc.stdout)
     return cwd
 
 
@@ -386,6 +414,35 @@ def test_zoo_train_uses_our_hyperparameters_and_logs_cost(trained_lsac):
     assert len(monitor) > 0 and (monitor["ep_cost"] >= 0).all()
 
 
+def assert_evaluations_with_cost(run_dir: Path, n_evaluations: int, n_episodes: int) -> None:
+    with np.load(run_dir / "evaluations.npz") as data:
+        assert set(data) == SAFETY_ARRAYS
+        assert data["timesteps"].tolist() == [32 * (i + 1) for i in range(n_evaluations)]
+        assert data["costs"].shape == data["violations"].shape == data["results"].shape == (n_evaluations, n_episodes)
+        assert (data["costs"] >= 0).all() and (data["violations"] >= 0).all()
+
+
+def test_zoo_evaluation_records_cost_and_violations(trained_lsac):
+    run_dir = trained_lsac / "logs" / "lsac" / "CartPoleSafe-v0_1"
+    assert_evaluations_with_cost(run_dir, n_evaluations=2, n_episodes=2)
+    stdout = (trained_lsac / "train_stdout.txt").read_text()
+    assert "eval/" in stdout and "mean_ep_cost" in stdout and "mean_ep_violations" in stdout
+    assert (run_dir / "best_model.zip").is_file()
+
+
+@pytest.mark.parametrize("algo", ["ssac", "sac", "lcpo", "cpo"])
+def test_zoo_evaluation_records_cost_for_every_algorithm(algo, tmp_path):
+    run_python([*TRAIN, "--algo", algo, *FAST, *EVAL, "-params", *TINY[algo]], tmp_path)
+    assert_evaluations_with_cost(tmp_path / "logs" / algo / "CartPoleSafe-v0_1", n_evaluations=2, n_episodes=2)
+
+
+def test_zoo_evaluation_without_cost_stays_the_zoos(tmp_path):
+    ppo = ["--algo", "ppo", "--env", "Pendulum-v1", "-params", "n_steps:32", "batch_size:32"]
+    run_python(["-m", "rl_zoo3.train", *FAST, *EVAL, *ppo], tmp_path)
+    with np.load(tmp_path / "logs" / "ppo" / "Pendulum-v1_1" / "evaluations.npz") as data:
+        assert set(data) == {"timesteps", "results", "ep_lengths"}
+
+
 def test_zoo_enjoy_runs_the_trained_agent(trained_lsac):
     proc = run_python(
         ["-m", "rl_zoo3.enjoy", "--algo", "lsac", "--env", "CartPoleSafe-v0", "-f", "logs", "--no-render", "-n", "100"],
@@ -393,6 +450,12 @@ def test_zoo_enjoy_runs_the_trained_agent(trained_lsac):
     )
     assert "Loading logs/lsac/CartPoleSafe-v0_1/CartPoleSafe-v0.zip" in proc.stdout
     assert "Episode Reward" in proc.stdout
+    n_episodes = proc.stdout.count("Episode Reward")
+    assert proc.stdout.count("Episode Cost: ") == n_episodes > 0
+    lines = proc.stdout.splitlines()
+    mean_reward = next(i for i, line in enumerate(lines) if line.startswith("Mean reward"))
+    assert any(line.startswith("Mean episode cost: ") for line in lines[mean_reward:])
+    assert any(line.startswith("Mean violations per episode: ") for line in lines[mean_reward:])
 
 
 def test_zoo_train_conf_overrides_our_default(tmp_path):
@@ -436,14 +499,16 @@ def test_zoo_optimize_with_sqlite_storage(tmp_path):
             *TRAIN, "--algo", "lsac", *FAST,
             "-optimize", "--n-trials", "2", "--storage", storage, "--study-name", "s",
             "--n-evaluations", "1", "--eval-episodes", "1", "--sampler", "random", "--pruner", "none",
-            "--no-optim-plots", "-params", "learning_starts:16",
+            "--no-optim-plots", "-params", "learning_starts:16", "optimize_cost_limit:1e9",
         ],
         tmp_path,
     )  # fmt: skip
     study = optuna.load_study(study_name="s", storage=storage)
     assert len(study.trials) == 2
-    assert any(trial.state == optuna.trial.TrialState.COMPLETE for trial in study.trials)
+    assert all(trial.state == optuna.trial.TrialState.COMPLETE for trial in study.trials)
     for trial in study.trials:
+        assert trial.user_attrs[COST_ATTR] >= 0.0 and trial.user_attrs[VIOLATIONS_ATTR] >= 0.0
+        assert trial.user_attrs[LIMIT_ATTR] == 1e9 and trial.user_attrs[OVER_LIMIT_ATTR] is False
         assert {"alpha3", "lyapunov_candidate", "lyapunov_learning_rate", "target_entropy"} <= set(trial.params)
         assert -2.0 <= trial.params["target_entropy"] <= -0.25  # CartPoleSafe has one action
     # `--trial-id` reads a stored trial back through our converter.
@@ -459,3 +524,66 @@ def test_zoo_optimize_with_sqlite_storage(tmp_path):
     assert hyperparams["gamma"] == pytest.approx(1.0 - stored["one_minus_gamma"])
     assert hyperparams["batch_size"] == 2 ** stored["batch_size_pow"]
     assert hyperparams["gradient_steps"] == hyperparams["train_freq"] == stored["train_freq"]
+
+
+# --------------------------------------------------------------------------------------------------
+# The cost limit of -optimize
+
+
+def test_cost_limit_prunes_the_trials_over_it_and_ranks_the_others_by_return():
+    costs = {0: 2.0, 1: 0.4, 2: 0.1, 3: 0.6}
+    returns = {0: 900.0, 1: 300.0, 2: 100.0, 3: 800.0}
+
+    def objective(trial: optuna.Trial) -> float:
+        trial.set_user_attr(COST_ATTR, costs[trial.number])
+        return cost_aware_objective_value(trial, returns[trial.number], cost_limit=0.5)
+
+    study = optuna.create_study(direction="maximize")
+    study.optimize(objective, n_trials=4)
+    states = [trial.state for trial in study.trials]
+    pruned, complete = optuna.trial.TrialState.PRUNED, optuna.trial.TrialState.COMPLETE
+    assert states == [pruned, complete, complete, pruned]
+    assert study.best_trial.number == 1
+    assert [trial.user_attrs[OVER_LIMIT_ATTR] for trial in study.trials] == [True, False, False, True]
+
+
+def test_cost_limit_needs_a_recorded_cost_and_a_valid_value():
+    study = optuna.create_study()
+    trial = study.ask()
+    assert cost_aware_objective_value(trial, 5.0, None) == 5.0  # no limit: the zoo's objective
+    with pytest.raises(ValueError, match="recorded no evaluation cost"):
+        cost_aware_objective_value(trial, 5.0, 0.5)
+    assert check_cost_limit(None) is None and check_cost_limit("0.5") == 0.5
+    for bad in (-1.0, float("nan"), "x", True):
+        with pytest.raises(ValueError, match=COST_LIMIT_KEY):
+            check_cost_limit(bad)
+
+
+def test_exp_manager_takes_the_cost_limit_out_of_the_model_arguments(tmp_path):
+    import rl_zoo3.exp_manager as exp_manager
+
+    patch_exp_manager(exp_manager)
+    assert exp_manager.EvalCallback is ZooEvalCallback and exp_manager.TrialEvalCallback is ZooTrialEvalCallback
+    manager = exp_manager.ExperimentManager(argparse.Namespace(), "lsac", "CartPoleSafe-v0", str(tmp_path))
+    hyperparams = {**load_yml("lsac")["CartPoleSafe-v0"], COST_LIMIT_KEY: 0.25}
+    processed, *_ = manager._preprocess_hyperparams(hyperparams)
+    assert COST_LIMIT_KEY not in processed and manager.optimize_cost_limit == 0.25
+    assert COST_LIMIT_KEY in hyperparams  # the caller's dict (saved to config.yml) is left alone
+
+
+def test_optimize_over_the_cost_limit_ends_with_one_clear_line(tmp_path):
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    proc = run_python(
+        [
+            *TRAIN, "--algo", "lsac", *FAST,
+            "-optimize", "--n-trials", "2", "--storage", storage, "--study-name", "s",
+            "--n-evaluations", "1", "--eval-episodes", "1", "--sampler", "random", "--pruner", "none",
+            "--no-optim-plots", "--env-kwargs", "safe_x:0.0", "-params", "learning_starts:16", "optimize_cost_limit:0.0",
+        ],
+        tmp_path,
+        returncode=1,
+    )  # fmt: skip
+    assert "no trial completed within optimize_cost_limit=0" in proc.stderr and "Traceback" not in proc.stderr
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert [trial.state for trial in study.trials] == [optuna.trial.TrialState.PRUNED] * 2
+    assert all(trial.user_attrs[OVER_LIMIT_ATTR] for trial in study.trials)

@@ -20,7 +20,7 @@ class SafetyEvalCallback(EvalCallback):
     SB3's ``EvalCallback`` that also evaluates the safety cost and violations.
 
     At each evaluation it logs, beside ``eval/mean_reward`` and ``eval/mean_ep_length``,
-    ``eval/mean_ep_cost`` and ``eval/mean_violations``; ``evaluations.npz`` gets, beside SB3's
+    ``eval/mean_ep_cost`` and ``eval/mean_ep_violations``; ``evaluations.npz`` gets, beside SB3's
     ``timesteps``, ``results`` and ``ep_lengths``, the arrays ``costs`` and ``violations`` (shape
     ``(n_evaluations, n_eval_episodes)``, per-episode sums; and SB3's ``successes`` / ``eval/success_rate``
     when the env reports ``info["is_success"]``). It saves SB3's ``best_model.zip`` (best
@@ -141,7 +141,7 @@ class SafetyEvalCallback(EvalCallback):
         self.logger.record("eval/mean_reward", result.mean_return)
         self.logger.record("eval/mean_ep_length", result.mean_length)
         self.logger.record("eval/mean_ep_cost", result.mean_cost)
-        self.logger.record("eval/mean_violations", result.mean_violations)
+        self.logger.record("eval/mean_ep_violations", result.mean_violations)
         if successes:
             self.logger.record("eval/success_rate", float(np.mean(successes)))
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")

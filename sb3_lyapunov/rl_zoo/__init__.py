@@ -8,11 +8,12 @@ imports those modules, and :func:`apply_patches` (used by ``python -m sb3_lyapun
 
 - :func:`patch_utils`: ``rl_zoo3.utils.ALGOS`` gets ``lsac``, ``lcpo``, ``ssac``, ``cpo``
   (importing :mod:`sb3_lyapunov` also registers the safe environments with gymnasium, so
-  ``--env CartPoleSafe-v0`` needs no ``--gym-packages``).
+  ``--env CartPoleSafe-v0`` needs no ``--gym-packages``); ``enjoy`` prints the episode cost.
 - :func:`patch_hyperparams_opt`: Optuna samplers and converters for those algorithms
   (:mod:`sb3_lyapunov.rl_zoo.hyperparams_opt`).
 - :func:`patch_exp_manager`: when no ``-conf`` is given, ``ExperimentManager`` reads this
-  package's ``zoo_hyperparams/<algo>.yml`` (see :func:`default_config`).
+  package's ``zoo_hyperparams/<algo>.yml`` (see :func:`default_config`); its evaluations record the
+  episode cost and violations, and ``-optimize`` takes a cost limit (:mod:`sb3_lyapunov.rl_zoo.callbacks`).
 """
 
 from __future__ import annotations
@@ -99,11 +100,29 @@ def algorithm_class(algo: str) -> type:
 
 def patch_utils(module: ModuleType) -> None:
     """
-    Add this package's algorithms to ``rl_zoo3.utils.ALGOS`` (in place).
+    Add this package's algorithms to ``rl_zoo3.utils.ALGOS`` and report the cost in ``enjoy`` (in place).
+
+    ``create_test_env`` (the environment of ``python -m rl_zoo3.enjoy``) is wrapped so that its VecEnv
+    is a :class:`~sb3_lyapunov.rl_zoo.wrappers.VecEpisodeCostReport`: ``enjoy`` then also prints the
+    episode cost and violations (on environments that report ``info["cost"]``).
 
     :param module: The module ``rl_zoo3.utils``.
     :raises ImportError: Naming every algorithm that could not be imported (the others are registered).
     """
+    original = module.create_test_env
+    if not getattr(original, _PATCHED_MARK, False):
+        from sb3_lyapunov.rl_zoo.wrappers import VecEpisodeCostReport
+
+        @functools.wraps(original)
+        def create_test_env(*args: Any, **kwargs: Any) -> Any:
+            return VecEpisodeCostReport(original(*args, **kwargs))
+
+        setattr(create_test_env, _PATCHED_MARK, True)
+        module.create_test_env = create_test_env  # type: ignore[attr-defined]
+        package = sys.modules.get("rl_zoo3")
+        if package is not None and getattr(package, "create_test_env", None) is original:
+            # rl_zoo3 imported its utils before this patch (apply_patches): rl_zoo3.enjoy imports it from the package.
+            package.create_test_env = create_test_env  # type: ignore[attr-defined]
     errors = []
     for algo in ZOO_ALGOS:
         try:
@@ -128,15 +147,26 @@ def patch_hyperparams_opt(module: ModuleType) -> None:
 
 def patch_exp_manager(module: ModuleType) -> None:
     """
-    Make ``rl_zoo3.exp_manager.ExperimentManager`` default to this package's hyperparameter files.
+    Patch ``rl_zoo3.exp_manager`` (in place) for this package's files and for the safety cost.
 
-    Only the default changes: an explicit ``config`` (``-conf``) is always used as given. The zoo's ``lin_<value>``
-    schedule strings, which it reads for ``learning_rate`` only, also work for this package's other rates
-    (``actor_learning_rate``, ``lyapunov_learning_rate``, ``lambda_learning_rate``, ``ent_coef_learning_rate``, ...: every
-    key ending in ``_learning_rate``).
+    - ``ExperimentManager`` defaults to this package's hyperparameter files (:func:`default_config`);
+      an explicit ``config`` (``-conf``) is always used as given.
+    - The zoo's ``lin_<value>`` schedule strings, which it reads for ``learning_rate`` only, also work for this
+      package's other rates (``actor_learning_rate``, ``lyapunov_learning_rate``, ``lambda_learning_rate``,
+      ``ent_coef_learning_rate``, ...: every key ending in ``_learning_rate``).
+    - Its evaluation callbacks become :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooEvalCallback` (``--eval-freq``)
+      and :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooTrialEvalCallback` (``-optimize``): the episode cost and
+      violations in ``evaluations.npz`` and the logs, on environments that report ``info["cost"]``.
+    - The hyperparameter :data:`~sb3_lyapunov.rl_zoo.callbacks.COST_LIMIT_KEY` is taken out of the model's
+      arguments and, with ``-optimize``, prunes the trials over that mean episode cost
+      (:func:`~sb3_lyapunov.rl_zoo.callbacks.cost_aware_objective_value`).
 
     :param module: The module ``rl_zoo3.exp_manager``.
     """
+    from sb3_lyapunov.rl_zoo import callbacks
+
+    module.EvalCallback = callbacks.ZooEvalCallback  # type: ignore[attr-defined]
+    module.TrialEvalCallback = callbacks.ZooTrialEvalCallback  # type: ignore[attr-defined]
     manager_cls = module.ExperimentManager
     original_schedules = manager_cls._preprocess_schedules
     if not getattr(original_schedules, _PATCHED_MARK, False):
@@ -153,21 +183,54 @@ def patch_exp_manager(module: ModuleType) -> None:
 
         setattr(_preprocess_schedules, _PATCHED_MARK, True)
         manager_cls._preprocess_schedules = staticmethod(_preprocess_schedules)
-    original_init = manager_cls.__init__
-    if getattr(original_init, _PATCHED_MARK, False):
+    if getattr(manager_cls.__init__, _PATCHED_MARK, False):
         return
+    original_init = manager_cls.__init__
+    original_preprocess = manager_cls._preprocess_hyperparams
+    original_objective = manager_cls.objective
+    original_optimization = manager_cls.hyperparameters_optimization
     signature = inspect.signature(original_init)
 
     @functools.wraps(original_init)
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         original_init(self, *args, **kwargs)
+        self.optimize_cost_limit = None
+        self.n_trials_within_cost_limit = 0
         if not signature.bind(self, *args, **kwargs).arguments.get("config"):
             config = default_config(self.algo, self.env_name.gym_id)
             if config is not None:
                 self.config = config
 
+    @functools.wraps(original_preprocess)
+    def _preprocess_hyperparams(self: Any, hyperparams: dict[str, Any]) -> Any:
+        hyperparams = dict(hyperparams)
+        self.optimize_cost_limit = callbacks.check_cost_limit(hyperparams.pop(callbacks.COST_LIMIT_KEY, None))
+        return original_preprocess(self, hyperparams)
+
+    @functools.wraps(original_objective)
+    def objective(self: Any, trial: Any) -> float:
+        value = callbacks.cost_aware_objective_value(trial, original_objective(self, trial), self.optimize_cost_limit)
+        self.n_trials_within_cost_limit += 1
+        return value
+
+    @functools.wraps(original_optimization)
+    def hyperparameters_optimization(self: Any) -> None:
+        try:
+            original_optimization(self)
+        except ValueError as exc:  # study.best_trial of a study without a completed trial
+            if self.optimize_cost_limit is None or self.n_trials_within_cost_limit > 0:
+                raise
+            raise SystemExit(
+                f"no trial completed within {callbacks.COST_LIMIT_KEY}={self.optimize_cost_limit:g}: every trial was over "
+                f"the limit or pruned (the trials' user attributes {callbacks.COST_ATTR!r} hold their costs). "
+                "Raise the budget (-n), the limit, or the number of trials."
+            ) from exc
+
     setattr(__init__, _PATCHED_MARK, True)
     manager_cls.__init__ = __init__
+    manager_cls._preprocess_hyperparams = _preprocess_hyperparams
+    manager_cls.objective = objective
+    manager_cls.hyperparameters_optimization = hyperparameters_optimization
 
 
 def apply_patches() -> None:
