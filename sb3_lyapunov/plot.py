@@ -13,7 +13,12 @@ The same commands run as ``sb3-lyapunov plot learning ...`` and ``sb3-lyapunov p
 Monitor files hold the episode cost only when the env was wrapped in
 :class:`~sb3_lyapunov.evaluation.monitor.CostMonitor` (columns ``ep_cost``, ``ep_violations``);
 ``evaluations.npz`` holds it when written by
-:class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback` (arrays ``costs``, ``violations``).
+:class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback` (arrays ``costs``, ``violations``;
+RL Zoo's ``--eval-freq`` writes them with this package installed).
+
+A mistake in the input is one line on stderr, never a traceback: a run without the files of
+``--source`` is skipped with a warning that names it and how to produce them; the command exits
+with status 1 when nothing can be drawn (no run, a missing or unreadable CSV).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
-from stable_baselines3.common.monitor import load_results
+from stable_baselines3.common.monitor import LoadMonitorResultsError, load_results
 
 from sb3_lyapunov.evaluation.monitor import EP_COST_KEY, EP_VIOLATIONS_KEY
 from sb3_lyapunov.evaluation.recovery import load_recovery_csv
@@ -36,6 +41,16 @@ from sb3_lyapunov.evaluation.recovery import load_recovery_csv
 #: Metric column -> axis label of the learning-curve panels.
 METRICS = {"return": "Return", "cost": "Safety cost", "violations": "Constraint violations"}
 SOURCES = ("monitor", "eval")
+#: The files of each source, and what writes them (for the warning about a run without them).
+SOURCE_FILES = {"monitor": "*.monitor.csv", "eval": "evaluations.npz"}
+SOURCE_HINTS = {
+    "monitor": "RL Zoo writes them for every run; outside the zoo, wrap the env in sb3_lyapunov.evaluation.CostMonitor",
+    "eval": "RL Zoo writes it with --eval-freq N (N at most the run's steps); or plot with --source monitor",
+}
+
+
+class PlotError(Exception):
+    """A mistake in the plot command's input (shown as one line, exit status 1)."""
 
 
 @dataclass
@@ -47,12 +62,19 @@ class Band:
     :param mean: Mean over runs.
     :param std: Standard deviation over runs (population).
     :param n_runs: Number of runs averaged.
+    :param longest: The largest x any run reaches (above ``x[-1]`` when longer runs were cut to the common range).
     """
 
     x: np.ndarray
     mean: np.ndarray
     std: np.ndarray
     n_runs: int
+    longest: float | None = None
+
+    @property
+    def cut(self) -> bool:
+        """Whether some runs went beyond the common range (they were cut to it)."""
+        return self.longest is not None and self.longest > self.x[-1]
 
 
 def find_runs(log_folder: str, env_id: str, algos: Sequence[str] | None = None) -> dict[str, list[str]]:
@@ -92,7 +114,10 @@ def load_monitor_run(run_dir: str) -> pd.DataFrame:
     :return: Columns ``timesteps`` (cumulative episode lengths), ``return``, and ``cost`` and
         ``violations`` when the files have ``ep_cost`` / ``ep_violations``.
     """
-    frame = load_results(run_dir)
+    try:
+        frame = load_results(run_dir)
+    except LoadMonitorResultsError:
+        raise FileNotFoundError(f"no *.monitor.csv in {run_dir!r}") from None
     out = pd.DataFrame({"timesteps": np.cumsum(frame["l"].to_numpy()), "return": frame["r"].to_numpy()})
     if EP_COST_KEY in frame.columns:
         out["cost"] = frame[EP_COST_KEY].to_numpy()
@@ -137,17 +162,48 @@ def band(curves: Sequence[tuple[np.ndarray, np.ndarray]], n_points: int = 100) -
         return None
     grid = np.linspace(start, stop, n_points) if stop > start else np.array([start])
     values = np.stack([np.interp(grid, x, y) for x, y in curves])
-    return Band(grid, values.mean(axis=0), values.std(axis=0), len(curves))
+    return Band(grid, values.mean(axis=0), values.std(axis=0), len(curves), longest=max(x[-1] for x, _ in curves))
+
+
+def load_runs(runs: dict[str, list[str]], source: str = "monitor") -> tuple[dict[str, list[pd.DataFrame]], dict[str, str]]:
+    """
+    Load every run of :func:`find_runs`, skipping those whose files are missing or unreadable.
+
+    :param runs: Algorithm -> run folders.
+    :param source: ``"monitor"`` (``*.monitor.csv``) or ``"eval"`` (``evaluations.npz``).
+    :return: Algorithm -> the frames of its loaded runs (algorithms without one are left out), and
+        run folder -> why it was skipped.
+    """
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+    loader = load_monitor_run if source == "monitor" else load_eval_run
+    frames: dict[str, list[pd.DataFrame]] = {}
+    skipped: dict[str, str] = {}
+    for algo, run_dirs in runs.items():
+        for run_dir in run_dirs:
+            try:
+                frame = loader(run_dir)
+            except FileNotFoundError:
+                skipped[run_dir] = f"no {SOURCE_FILES[source]} ({SOURCE_HINTS[source]})"
+            except (OSError, ValueError, KeyError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+                skipped[run_dir] = f"cannot read its {SOURCE_FILES[source]}: {type(exc).__name__}: {exc}"
+            else:
+                frames.setdefault(algo, []).append(frame)
+    return frames, skipped
 
 
 def learning_bands(
-    runs: dict[str, list[str]], source: str = "monitor", window: int = 1, n_points: int = 100
+    runs: dict[str, list[str]] | dict[str, list[pd.DataFrame]],
+    source: str = "monitor",
+    window: int = 1,
+    n_points: int = 100,
 ) -> dict[str, dict[str, Band]]:
     """
     The band of each metric for each algorithm.
 
-    :param runs: Algorithm -> run folders (see :func:`find_runs`).
-    :param source: ``"monitor"`` (``*.monitor.csv``) or ``"eval"`` (``evaluations.npz``).
+    :param runs: Algorithm -> run folders (see :func:`find_runs`; a run that cannot be read raises),
+        or algorithm -> frames already loaded (see :func:`load_runs`).
+    :param source: ``"monitor"`` (``*.monitor.csv``) or ``"eval"`` (``evaluations.npz``), for run folders.
     :param window: Moving-average window over episodes (monitor) or evaluations (eval), 1 for none.
     :param n_points: Points of the common grid.
     :return: Metric -> algorithm -> band; an algorithm none of whose runs recorded a metric is left out of it.
@@ -158,8 +214,8 @@ def learning_bands(
         raise ValueError(f"window must be >= 1, got {window}")
     loader = load_monitor_run if source == "monitor" else load_eval_run
     bands: dict[str, dict[str, Band]] = {metric: {} for metric in METRICS}
-    for algo, run_dirs in runs.items():
-        frames = [loader(run_dir) for run_dir in run_dirs]
+    for algo, items in runs.items():
+        frames = [item if isinstance(item, pd.DataFrame) else loader(item) for item in items]
         for metric in METRICS:
             curves = []
             for frame in frames:
@@ -172,8 +228,31 @@ def learning_bands(
     return bands
 
 
+def learning_note(bands: dict[str, dict[str, Band]], source: str, window: int) -> str:
+    """
+    The figure's note: the smoothing applied, and which algorithms' runs were cut to a common range.
+
+    :param bands: From :func:`learning_bands`.
+    :param source: The source the bands were read from.
+    :param window: The moving-average window.
+    :return: One or two lines of text.
+    """
+    unit = "episodes" if source == "monitor" else "evaluations"
+    smoothing = f"moving average over {window} {unit}" if window > 1 else "none"
+    lines = [f"Smoothing: {smoothing}; mean and 1-SD band over runs ({source} files)."]
+    cut = {algo: curve for algo, curve in bands.get("return", {}).items() if curve.cut}
+    if cut:
+        parts = [f"{algo} at {curve.x[-1]:.0f} (longest {curve.longest:.0f})" for algo, curve in sorted(cut.items())]
+        lines.append("Runs of different lengths cut to their common range: " + ", ".join(parts) + ".")
+    return "\n".join(lines)
+
+
 def plot_learning_curves(
-    bands: dict[str, dict[str, Band]], output: str, title: str | None = None, metrics: Sequence[str] = tuple(METRICS)
+    bands: dict[str, dict[str, Band]],
+    output: str,
+    title: str | None = None,
+    metrics: Sequence[str] = tuple(METRICS),
+    note: str | None = None,
 ) -> str:
     """
     One panel per metric, one curve (mean, 1-SD band) per algorithm; saved as PNG or PDF (by suffix).
@@ -182,6 +261,7 @@ def plot_learning_curves(
     :param output: Path of the figure.
     :param title: Figure title.
     :param metrics: Metrics to draw, in order.
+    :param note: Text under the panels (e.g. :func:`learning_note`).
     :return: The path written.
     """
     fig = Figure(figsize=(5 * len(metrics), 4), layout="constrained")
@@ -199,6 +279,8 @@ def plot_learning_curves(
             ax.legend()
     if title:
         fig.suptitle(title)
+    if note:
+        fig.supxlabel(note, fontsize="small")
     return _save(fig, output)
 
 
@@ -218,7 +300,7 @@ def recovery_bands(paths: Sequence[str], labels: Sequence[str] | None = None) ->
     names = list(labels) if labels is not None else [os.path.basename(os.path.dirname(os.path.abspath(p))) for p in paths]
     groups: dict[str, list[pd.DataFrame]] = {}
     for name, path in zip(names, paths, strict=True):
-        groups.setdefault(name, []).append(load_recovery_csv(path))
+        groups.setdefault(name, []).append(_read_recovery_csv(path))
     bands = {}
     for name, frames in groups.items():
         table = pd.concat(frames).groupby("magnitude")["recovery_rate"]
@@ -257,15 +339,31 @@ def plot_recovery(bands: dict[str, Band], output: str, title: str | None = None,
     return _save(fig, output)
 
 
+def _read_recovery_csv(path: str) -> pd.DataFrame:
+    """:func:`load_recovery_csv` with a :class:`PlotError` naming the file for every way it can fail."""
+    if any(char in path for char in "*?[") and not os.path.exists(path):
+        raise PlotError(f"{path!r} matched no file (the shell passes an unmatched pattern on as it is)")
+    if not os.path.isfile(path):
+        raise PlotError(f"{path!r} is not a file")
+    try:
+        return load_recovery_csv(path)
+    except (OSError, ValueError, KeyError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        message = str(exc) if str(exc).startswith(path) else f"{path}: {type(exc).__name__}: {exc}"
+        raise PlotError(f"cannot read recovery CSV {message}") from None
+
+
 def _label(name: str, n_runs: int) -> str:
     return f"{name} ({n_runs} run{'s' if n_runs != 1 else ''})"
 
 
 def _save(fig: Figure, output: str) -> str:
-    directory = os.path.dirname(output)
-    if directory:
-        os.makedirs(directory, exist_ok=True)
-    fig.savefig(output, dpi=120)
+    try:
+        directory = os.path.dirname(output)
+        if directory:
+            os.makedirs(directory, exist_ok=True)
+        fig.savefig(output, dpi=120)
+    except (OSError, ValueError) as exc:  # an unwritable path, a suffix matplotlib cannot write
+        raise PlotError(f"cannot write the figure {output!r}: {exc}") from None
     return output
 
 
@@ -297,22 +395,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_learning(args: argparse.Namespace) -> int:
-    runs = find_runs(args.log_folder, args.env, args.algos)
+    if args.window < 1 or args.points < 1:
+        raise PlotError(f"--window and --points must be >= 1, got {args.window} and {args.points}")
+    try:
+        runs = find_runs(args.log_folder, args.env, args.algos)
+    except FileNotFoundError as exc:
+        raise PlotError(str(exc)) from None
     if not runs:
-        print(f"error: no run of {args.env} under {args.log_folder} (expected <algo>/{args.env}_<n>/)", file=sys.stderr)
-        return 1
-    bands = learning_bands(runs, args.source, args.window, args.points)
+        raise PlotError(f"no run of {args.env} under {args.log_folder!r} (expected <algo>/{args.env}_<n>/ folders)")
+    frames, skipped = load_runs(runs, args.source)
+    if not frames:
+        raise PlotError(
+            f"none of the {len(skipped)} runs of {args.env} under {args.log_folder!r} has a readable "
+            f"{SOURCE_FILES[args.source]} ({SOURCE_HINTS[args.source]})"
+        )
+    for run_dir, reason in skipped.items():
+        print(f"warning: skipped {run_dir}: {reason}", file=sys.stderr)
+    bands = learning_bands(frames, args.source, args.window, args.points)
     for metric, label in METRICS.items():
-        missing = sorted(set(runs) - set(bands[metric]))
+        missing = sorted(set(frames) - set(bands[metric]))
         if missing:
             print(f"warning: {label.lower()} not recorded for {', '.join(missing)} ({args.source} files)", file=sys.stderr)
-    path = plot_learning_curves(bands, args.output, args.title or args.env)
+    note = learning_note(bands, args.source, args.window)
+    path = plot_learning_curves(bands, args.output, args.title or args.env, note=note)
     print(f"wrote {path}")
     return 0
 
 
 def _run_recovery(args: argparse.Namespace) -> int:
-    path = plot_recovery(recovery_bands(args.csv, args.labels), args.output, args.title, args.xlabel)
+    try:
+        bands = recovery_bands(args.csv, args.labels)
+    except ValueError as exc:  # labels that do not match the files
+        raise PlotError(str(exc)) from None
+    path = plot_recovery(bands, args.output, args.title, args.xlabel)
     print(f"wrote {path}")
     return 0
 
@@ -322,9 +437,13 @@ def run(args: argparse.Namespace) -> int:
     Run a parsed ``plot`` command.
 
     :param args: Arguments parsed by a parser set up with :func:`add_arguments`.
-    :return: Exit status.
+    :return: Exit status: 0, or 1 after one line on stderr when the input cannot be drawn.
     """
-    return int(args._plot(args))
+    try:
+        return int(args._plot(args))
+    except PlotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import glob
 import os
+import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from sb3_lyapunov import cli
-from sb3_lyapunov.plot import find_runs, learning_bands, main, recovery_bands
+from sb3_lyapunov import cli, plot
+from sb3_lyapunov.plot import band, find_runs, learning_bands, learning_note, main, recovery_bands
 
 FIXTURES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures")
 LOGS = os.path.join(FIXTURES, "zoo_logs")
@@ -94,3 +96,81 @@ def test_python_dash_m_entry_point(tmp_path):
     completed = subprocess.run([*command, "-o", str(out)], capture_output=True, text=True, timeout=120, check=False)
     assert completed.returncode == 0, completed.stderr
     assert _is_image(str(out), PNG_MAGIC)
+
+
+# --------------------------------------------------------------------------------------------------
+# User mistakes: one line, never a traceback
+
+
+def assert_one_error_line(err: str, message: str) -> None:
+    """The command's stderr ends with one ``error:`` line holding ``message`` (after any warnings)."""
+    lines = err.splitlines()
+    assert lines and lines[-1].startswith("error: ") and message in lines[-1], err
+    assert all(line.startswith("warning: ") for line in lines[:-1]), err
+
+
+def _copy_logs(tmp_path) -> str:
+    logs = str(tmp_path / "logs")
+    shutil.copytree(LOGS, logs)
+    return logs
+
+
+def test_a_run_without_evaluations_is_skipped_with_a_warning_naming_it_and_the_flag(tmp_path, capsys):
+    logs = _copy_logs(tmp_path)
+    missing = os.path.join(logs, "lsac", "CartPoleSafe-v0_2")
+    os.remove(os.path.join(missing, "evaluations.npz"))
+    assert main(["learning", "-f", logs, "-e", "CartPoleSafe-v0", "--source", "eval", "-o", "curves.png"]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: skipped {missing}: no evaluations.npz" in err and "--eval-freq" in err and "--source monitor" in err
+    assert "Traceback" not in err and os.path.isfile("curves.png")
+
+
+def test_nothing_to_draw_is_one_error_line_and_status_1(tmp_path, capsys):
+    logs = _copy_logs(tmp_path)
+    for run in glob.glob(os.path.join(logs, "*", "*", "evaluations.npz")):
+        os.remove(run)
+    cases = [
+        (["learning", "-f", logs, "-e", "CartPoleSafe-v0", "--source", "eval"], "has a readable evaluations.npz"),
+        (["learning", "-f", str(tmp_path / "nowhere"), "-e", "CartPoleSafe-v0"], "does not exist"),
+        (["learning", "-f", str(tmp_path / "empty"), "-e", "CartPoleSafe-v0"], "no run of CartPoleSafe-v0"),
+        (["learning", "-f", logs, "-e", "PointCircle-v0"], "no run of PointCircle-v0"),
+        (["learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "-w", "0"], "--window"),
+        (["learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "-o", "curves.xyz"], "cannot write the figure"),
+    ]
+    (tmp_path / "empty").mkdir()
+    for argv, message in cases:
+        assert main(argv) == 1, argv
+        err = capsys.readouterr().err
+        assert_one_error_line(err, message)
+
+
+def test_recovery_mistakes_are_one_error_line(tmp_path, capsys):
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    (tmp_path / "binary.csv").write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    good = os.path.join(RECOVERY, "lsac", "seed1.csv")
+    cases = [
+        ([good, "rec/sac/*.csv"], "'rec/sac/*.csv' matched no file"),
+        ([good, "no_such.csv"], "'no_such.csv' is not a file"),
+        ([str(tmp_path / "bad.csv")], "needs a 'magnitude' column"),
+        ([str(tmp_path / "binary.csv")], "cannot read recovery CSV"),
+        ([good, "-l", "a", "b"], "labels"),
+    ]
+    for argv, message in cases:
+        assert cli.main(["plot", "recovery", *argv, "-o", "r.png"]) == 1, argv
+        err = capsys.readouterr().err
+        assert_one_error_line(err, message)
+    assert not os.path.exists("r.png")
+
+
+def test_the_figure_says_how_runs_were_cut_and_smoothed(monkeypatch):
+    short, long = (np.array([0.0, 100.0]), np.array([1.0, 1.0])), (np.array([0.0, 100.0, 300.0]), np.array([1.0, 1.0, 5.0]))
+    cut = band([short, long], n_points=5)
+    assert cut.cut and cut.x[-1] == 100.0 and cut.longest == 300.0
+    assert not band([short, short]).cut
+    note = learning_note({"return": {"lsac": cut}}, "monitor", window=3)
+    assert "moving average over 3 episodes" in note and "cut to their common range: lsac at 100 (longest 300)" in note
+    assert learning_note({"return": {}}, "eval", window=1).startswith("Smoothing: none")
+    notes = []
+    monkeypatch.setattr(plot, "plot_learning_curves", lambda bands, output, title, note: notes.append(note) or output)
+    assert main(["learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "-w", "2"]) == 0
+    assert notes and "moving average over 2 episodes" in notes[0]
