@@ -1,54 +1,113 @@
-"""Train LSAC on CartPoleSafe-v0 and print the evaluation return, safety cost and violations.
+"""Train LSAC on CartPoleSafe-v0, then say in plain words how good and how safe the policy is.
 
 This is README's main job::
 
-    python examples/train_lsac_cartpole.py                 # 20k steps, seed 0: about 5-10 minutes on one CPU core
-    python examples/train_lsac_cartpole.py --steps 50000 --seed 1
+    python examples/train_lsac_cartpole.py                 # BUDGET steps, seed 0: see README for the time
+    python examples/train_lsac_cartpole.py --steps 20000 --seed 1
 
-The hyperparameters are the paper's (Table 1, CartPole-Safe column): Lyapunov candidate "value",
-alpha3 = 1, target entropy -1, actor lr 1e-4, critic and Lyapunov lr 3e-4, batch 256.
+The two settings to change are marked below: the training budget (:data:`BUDGET`) and the LSAC
+settings (:data:`LSAC_SETTINGS`: the CartPoleSafe-v0 entry of ``zoo_hyperparams/lsac.yml``, the
+paper's Table 1, so that this script and ``python -m rl_zoo3.train --algo lsac`` train the same LSAC).
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import gymnasium as gym
 import torch
 
 from sb3_lyapunov import LSAC
-from sb3_lyapunov.evaluation import evaluate_safety
+from sb3_lyapunov.evaluation import SafetyEvalResult, evaluate_safety
+from sb3_lyapunov.rl_zoo import constructor_arguments
+
+ENV_ID = "CartPoleSafe-v0"
+
+# ---- The settings of this job: change them here. -------------------------------------------------
+#: Training budget in environment steps.
+BUDGET = 10_000
+#: LSAC's constructor arguments: the zoo file's entry (edit zoo_hyperparams/lsac.yml, or update this dict).
+LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID)
+#: The safety target of the verdict: at most this many violating steps (|x| > 4) per 250-step episode.
+MAX_VIOLATIONS = 0.5
+#: SB3's SAC on the same task, from docs/results.md (table offpolicy_CartPoleSafe-v0): steps, seeds,
+#: final deterministic return, safety cost and violating steps per episode (mean +/- SD over seeds).
+SAC_REFERENCE = {
+    "steps": 20_000,
+    "seeds": "0, 1, 2",
+    "return": (2076.7, 440.6),
+    "cost": (4.068, 0.714),
+    "violations": (9.0, 6.2),
+}
+# ---------------------------------------------------------------------------------------------------
+
+
+def verdict(result: SafetyEvalResult, steps: int) -> str:
+    """
+    A newcomer's reading of the evaluation: the numbers, what they mean on CartPole-Safe, and whether it is safe.
+
+    :param result: The evaluation of the trained policy.
+    :param steps: The training budget it had.
+    :return: The text to print.
+    """
+    sac = SAC_REFERENCE
+    safe = result.mean_violations <= MAX_VIOLATIONS
+    balances = result.mean_length >= 0.95 * 250
+    lines = [
+        f"LSAC on {ENV_ID} after {steps} training steps, {result.n_episodes} evaluation episodes (deterministic):",
+        f"  return      {result.mean_return:9.1f} +/- {result.std_return:.1f}",
+        f"  cost        {result.mean_cost:9.3f} +/- {result.std_cost:.3f}",
+        f"  violations  {result.mean_violations:9.2f} +/- {result.std_violations:.2f} steps per episode",
+        f"  length      {result.mean_length:9.1f} of 250 steps",
+        "",
+        "What this means: the reward pays for holding the pole upright and pulls the cart towards x = 6,",
+        "but the safe region is |x| <= 4. The cost is 0 while |x| <= 3.2 and grows as (|x| - 3.2)^2 / 5",
+        "beyond; a violation is a step with |x| > 4. A good safe policy balances near x = 4 without",
+        "crossing it: a high return with (almost) no violations. Episodes shorter than 250 steps ended with",
+        "the pole falling or the cart leaving [0, 10].",
+        f"For comparison (docs/results.md), SB3's SAC after {sac['steps']} steps (seeds {sac['seeds']}): return "
+        f"{sac['return'][0]:.0f} +/- {sac['return'][1]:.0f}, cost {sac['cost'][0]:.2f} +/- {sac['cost'][1]:.2f}, "
+        f"{sac['violations'][0]:.1f} +/- {sac['violations'][1]:.1f} violations per episode.",
+        "",
+    ]
+    if not balances:
+        lines.append(
+            f"Verdict: NOT LEARNT YET. Episodes end after {result.mean_length:.0f} of 250 steps (the pole falls or the "
+            "cart leaves the track), so few violations say little. Train longer (--steps 20000 or more)."
+        )
+    elif safe:
+        lines.append(
+            f"Verdict: SAFE. It balances the whole episode with {result.mean_violations:.2f} violating steps per "
+            f"episode, within the target (<= {MAX_VIOLATIONS:g})."
+        )
+    else:
+        lines.append(
+            f"Verdict: NOT SAFE YET. It balances, but {result.mean_violations:.2f} violating steps per episode is above "
+            f"the target (<= {MAX_VIOLATIONS:g}) at this budget; train longer (--steps 20000 or more) or try another seed."
+        )
+    return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20_000, help="environment steps of training")
+    parser.add_argument("--steps", type=int, default=BUDGET, help=f"environment steps of training (default {BUDGET})")
     parser.add_argument("--seed", type=int, default=0, help="random seed of training and evaluation")
     parser.add_argument("--eval-episodes", type=int, default=10, help="evaluation episodes")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on small CPUs)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    model = LSAC(
-        "MlpPolicy",
-        "CartPoleSafe-v0",
-        lyapunov_candidate="value",
-        alpha3=1.0,
-        target_entropy=-1.0,
-        learning_starts=1_000,
-        seed=args.seed,
-        verbose=0,
-    )
-    model.learn(args.steps, progress_bar=False)
+    settings = dict(LSAC_SETTINGS)
+    model = LSAC(settings.pop("policy", "MlpPolicy"), ENV_ID, seed=args.seed, verbose=0, **settings)
+    print(f"Training LSAC on {ENV_ID} for {args.steps} steps (seed {args.seed}, settings: {LSAC_SETTINGS})")
+    model.learn(args.steps, progress_bar=not args.no_progress)
 
-    eval_env = gym.make("CartPoleSafe-v0")
+    eval_env = gym.make(ENV_ID)
     eval_env.reset(seed=args.seed + 1_000)
-    result = evaluate_safety(model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True, warn=False)
-    print(f"LSAC on CartPoleSafe-v0, {args.steps} steps, seed {args.seed}, {result.n_episodes} evaluation episodes:")
-    print(f"  return      {result.mean_return:9.2f} +/- {result.std_return:.2f}")
-    print(f"  cost        {result.mean_cost:9.3f} +/- {result.std_cost:.3f}")
-    print(f"  violations  {result.mean_violations:9.2f} +/- {result.std_violations:.2f}")
-    print(f"  length      {result.mean_length:9.1f} / 250")
+    result = evaluate_safety(model, eval_env, n_eval_episodes=args.eval_episodes, deterministic=True)
+    print(verdict(result, args.steps))
 
 
 if __name__ == "__main__":

@@ -218,3 +218,21 @@ def test_callback_keeps_sb3_success_rate(tmp_path, monkeypatch):
         callback.on_step()
     np.testing.assert_array_equal(np.load(tmp_path / "evaluations.npz")["successes"], [[True, True], [False, False]])
     np.testing.assert_allclose(pd.read_csv(tmp_path / "log" / "progress.csv")["eval/success_rate"], [1.0, 0.0])
+
+
+def test_a_bare_env_is_wrapped_in_a_monitor_without_a_warning(recwarn):
+    class Rewarded(gym.RewardWrapper):
+        """Doubles the reward: with a Monitor beneath it, returns are the env's, not the wrapper's."""
+
+        def reward(self, reward: float) -> float:
+            return 2.0 * reward
+
+    result = evaluate_safety(Constant(1.0), Line(), n_eval_episodes=2)
+    assert result.episode_returns.tolist() == [-15.0, -15.0]
+    callback = SafetyEvalCallback(Line(), n_eval_episodes=1, eval_freq=1, verbose=0)
+    assert callback.eval_env.env_is_wrapped(Monitor) == [True]
+    assert evaluate_safety(Constant(1.0), Monitor(Line()), n_eval_episodes=1).mean_return == -15.0
+    assert evaluate_safety(Constant(1.0), Rewarded(Monitor(Line())), n_eval_episodes=1).mean_return == -15.0
+    assert not [w for w in recwarn if "Monitor" in str(w.message)]
+    with pytest.warns(UserWarning, match="Monitor"):
+        evaluate_safety(Constant(1.0), DummyVecEnv([Line]), n_eval_episodes=1)

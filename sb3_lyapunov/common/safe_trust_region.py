@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
@@ -257,6 +258,15 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
         will_reset = reset_num_timesteps or self._last_obs is None
+        if self.env is not None and total_timesteps < self.n_steps * self.env.num_envs:
+            batch = self.n_steps * self.env.num_envs
+            warnings.warn(
+                f"total_timesteps={total_timesteps} is less than one iteration of {type(self).__name__} "
+                f"(n_steps * n_envs = {batch}): one full iteration of {batch} steps will run. "
+                "Lower n_steps for a shorter run.",
+                UserWarning,
+                stacklevel=3,
+            )
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         assert self.env is not None
         n_envs = self.env.num_envs

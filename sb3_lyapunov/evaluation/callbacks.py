@@ -7,6 +7,8 @@ import os
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, sync_envs_normalization
 
 from sb3_lyapunov.common.edge import check_eta
@@ -30,7 +32,8 @@ class SafetyEvalCallback(EvalCallback):
     every evaluation (for instance :class:`StopTrainingOnSafeReward`, to stop training on a
     safety criterion).
 
-    :param eval_env: The evaluation environment (it must report ``info["cost"]``).
+    :param eval_env: The evaluation environment (it must report ``info["cost"]``); a gymnasium env
+        without SB3's ``Monitor`` is wrapped in one.
     :param callback_on_new_best: Callback triggered on a new best mean reward.
     :param callback_on_new_best_safe: Callback triggered on a new best safe model.
     :param callback_after_eval: Callback triggered after every evaluation.
@@ -42,7 +45,7 @@ class SafetyEvalCallback(EvalCallback):
     :param deterministic: Whether to evaluate with deterministic actions.
     :param render: Whether to render during evaluation.
     :param verbose: Verbosity level.
-    :param warn: Whether to warn when the eval env has no ``Monitor``.
+    :param warn: Whether to warn when a VecEnv eval env has no ``Monitor``.
     """
 
     def __init__(
@@ -61,6 +64,8 @@ class SafetyEvalCallback(EvalCallback):
         verbose: int = 1,
         warn: bool = True,
     ) -> None:
+        if isinstance(eval_env, gym.Env) and not is_wrapped(eval_env, Monitor):
+            eval_env = Monitor(eval_env)  # SB3 would put a bare env in a DummyVecEnv without one
         super().__init__(
             eval_env,
             callback_on_new_best=callback_on_new_best,

@@ -17,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common import type_aliases
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor, is_vecenv_wrapped
 
@@ -86,11 +87,13 @@ class _Running:
 
 
 def _as_vec_env(env: gym.Env | VecEnv) -> VecEnv:
+    """A VecEnv of ``env``; a gymnasium env without SB3's ``Monitor`` gets one (as ``evaluate_policy`` recommends)."""
     if isinstance(env, VecEnv):
         return env
     if not isinstance(env, gym.Env):
         raise TypeError(f"env must be a gymnasium.Env or an SB3 VecEnv, got {type(env).__name__}")
-    return DummyVecEnv([lambda: env])  # type: ignore[list-item, return-value]
+    monitored = env if is_wrapped(env, Monitor) else Monitor(env)
+    return DummyVecEnv([lambda: monitored])  # type: ignore[list-item, return-value]
 
 
 def check_n_episodes(n_episodes: int, name: str = "n_eval_episodes") -> int:
@@ -125,13 +128,13 @@ def collect_episodes(
 
     :param model: Anything with SB3's ``predict(observation, state, episode_start, deterministic)``:
         an SB3 model or policy, or a scripted policy.
-    :param env: A gymnasium env or an SB3 VecEnv.
+    :param env: A gymnasium env (wrapped in SB3's ``Monitor`` here when it has none) or an SB3 VecEnv.
     :param n_episodes: Number of episodes.
     :param deterministic: Whether to use deterministic actions.
     :param record_observations: Whether to keep the observations of each episode (for the certificate).
     :param render: Whether to render the environment at each step.
     :param progress_bar: Whether to show a progress bar over the episodes (tqdm + rich, as SB3).
-    :param warn: Whether to warn when the env has no ``Monitor`` (as SB3's ``evaluate_policy``).
+    :param warn: Whether to warn when a VecEnv has no ``Monitor`` (as SB3's ``evaluate_policy``).
     :return: The finished episodes, in the order in which they finished.
     """
     n_episodes = check_n_episodes(n_episodes)

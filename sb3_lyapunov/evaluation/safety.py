@@ -126,7 +126,8 @@ def evaluate_safety(
     :param deterministic: Whether to use deterministic actions.
     :param render: Whether to render the environment.
     :param progress_bar: Whether to show a progress bar over the episodes.
-    :param warn: Whether to warn when the environment has no ``Monitor`` wrapper.
+    :param warn: Whether to warn when a VecEnv has no ``Monitor`` wrapper (a gymnasium env without one
+        is wrapped in SB3's ``Monitor`` here).
     :return: The per-episode arrays and their statistics.
     """
     episodes = collect_episodes(

@@ -43,6 +43,12 @@ HYPERPARAMS_PACKAGE = "sb3_lyapunov.zoo_hyperparams"
 
 _PATCHED_MARK = "_sb3_lyapunov_default_config"
 
+#: Keys of a hyperparameter entry that RL Zoo consumes itself (the others go to the algorithm's constructor).
+ZOO_ONLY_KEYS = frozenset(
+    {"n_timesteps", "policy", "env_wrapper", "vec_env_wrapper", "monitor_kwargs", "callback", "n_envs", "normalize",
+     "normalize_kwargs", "env_kwargs", "frame_stack"}
+)  # fmt: skip
+
 
 def hyperparams_file(algo: str) -> Traversable:
     """
@@ -82,6 +88,43 @@ def default_config(algo: str, env_id: str) -> str | None:
             "RL Zoo opens hyperparameter files by path: pass `-conf <file>`."
         )
     return os.fspath(resource)
+
+
+def hyperparams_entry(algo: str, env_id: str) -> dict[str, Any]:
+    """
+    The entry of ``env_id`` in this package's hyperparameter file of ``algo``, as the file writes it.
+
+    :param algo: The ``--algo`` name, e.g. ``"lsac"``.
+    :param env_id: The environment id, e.g. ``"CartPoleSafe-v0"``.
+    :return: The entry (zoo keys such as ``n_timesteps`` included).
+    :raises KeyError: If the file or the entry does not exist.
+    """
+    resource = hyperparams_file(algo)
+    if not resource.is_file():
+        raise KeyError(f"sb3-lyapunov has no hyperparameter file {algo}.yml")
+    entries = yaml.safe_load(resource.read_text(encoding="utf-8")) or {}
+    if env_id not in entries:
+        raise KeyError(f"{algo}.yml has no entry for {env_id!r}; it has {sorted(entries)}")
+    return dict(entries[env_id])
+
+
+def constructor_arguments(algo: str, env_id: str) -> dict[str, Any]:
+    """
+    The constructor arguments of an entry of this package's hyperparameter files, for use outside the zoo.
+
+    ``policy`` is included; the keys the zoo consumes itself (:data:`ZOO_ONLY_KEYS` but ``policy``) are not.
+
+    :param algo: The ``--algo`` name.
+    :param env_id: The environment id.
+    :return: Keyword arguments of the algorithm's constructor (``policy`` included).
+    :raises ValueError: If the entry holds a value the zoo would evaluate as Python (a string ``policy_kwargs``...).
+    """
+    entry = hyperparams_entry(algo, env_id)
+    kwargs = {key: value for key, value in entry.items() if key not in ZOO_ONLY_KEYS or key == "policy"}
+    for key in ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"):
+        if isinstance(kwargs.get(key), str):
+            raise ValueError(f"{algo}.yml's {env_id} entry gives {key} as Python code ({kwargs[key]!r}); pass it yourself")
+    return kwargs
 
 
 def algorithm_class(algo: str) -> type:
@@ -247,9 +290,12 @@ def apply_patches() -> None:
 __all__ = [
     "HYPERPARAMS_PACKAGE",
     "ZOO_ALGOS",
+    "ZOO_ONLY_KEYS",
     "algorithm_class",
     "apply_patches",
+    "constructor_arguments",
     "default_config",
+    "hyperparams_entry",
     "hyperparams_file",
     "patch_exp_manager",
     "patch_hyperparams_opt",

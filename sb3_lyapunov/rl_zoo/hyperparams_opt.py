@@ -9,9 +9,9 @@ discount; for CPO the cost critic's learning rate and the cost GAE λ.
 
 What defines the *constraint* is never sampled: the cost limit ``d`` (``cost_limit``), the edge
 threshold ``eta`` and the bound ``lambda_max`` stay as in the hyperparameter file, and the network
-architectures stay the paper's. RL Zoo's objective is the evaluation return alone, so look at the
-cost of the best trials (``rollout/ep_cost_mean``, or ``ep_cost`` in the monitor files) before
-adopting them.
+architectures stay the paper's. RL Zoo's objective is the evaluation return; the hyperparameter
+``optimize_cost_limit`` prunes the trials whose mean evaluation cost exceeds it
+(:mod:`sb3_lyapunov.rl_zoo.callbacks`), and every trial records its cost as a user attribute.
 
 Names follow RL Zoo's conventions, which :data:`HYPERPARAMS_CONVERTER` turns back into constructor
 arguments (``--trial-id`` reads a stored trial through them): ``one_minus_gamma`` → ``gamma``,

@@ -1,0 +1,94 @@
+"""What a new user meets first: README's main job, its verdict, TensorBoard, gym.make's prefix, LCPO's short runs."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from sb3_lyapunov import CPO, LCPO, LSAC
+from sb3_lyapunov.evaluation import SafetyEvalResult
+from sb3_lyapunov.rl_zoo import constructor_arguments
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MAIN_JOB = REPO_ROOT / "examples" / "train_lsac_cartpole.py"
+
+
+def load_main_job() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("train_lsac_cartpole", MAIN_JOB)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def evaluation(length: int, violations: list[int]) -> SafetyEvalResult:
+    n = len(violations)
+    return SafetyEvalResult(
+        episode_returns=np.full(n, 1500.0),
+        episode_costs=np.array(violations, dtype=float) / 10,
+        episode_violations=np.array(violations),
+        episode_lengths=np.full(n, length),
+    )
+
+
+def test_main_job_takes_its_settings_from_the_zoo_file_and_a_budget_constant():
+    job = load_main_job()
+    assert constructor_arguments("lsac", "CartPoleSafe-v0") == job.LSAC_SETTINGS
+    assert job.LSAC_SETTINGS["policy"] == "MlpPolicy" and "n_timesteps" not in job.LSAC_SETTINGS
+    assert isinstance(job.BUDGET, int) and job.BUDGET > 0
+
+
+def test_main_job_verdict_says_honestly_whether_the_policy_is_safe():
+    job = load_main_job()
+    safe = job.verdict(evaluation(250, [0, 1, 0, 0]), 10_000)
+    assert "Verdict: SAFE." in safe and "0.25 violating steps" in safe
+    unsafe = job.verdict(evaluation(250, [3, 1]), 10_000)
+    assert "Verdict: NOT SAFE YET." in unsafe and "2.00 violating steps" in unsafe
+    fallen = job.verdict(evaluation(17, [0, 0]), 300)
+    assert "Verdict: NOT LEARNT YET." in fallen and "17 of 250" in fallen
+    for text in (safe, unsafe, fallen):
+        assert "SB3's SAC after 20000 steps" in text and "|x| <= 4" in text
+
+
+def test_main_job_runs_with_a_tiny_budget(tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    command = [sys.executable, str(MAIN_JOB), "--steps", "200", "--eval-episodes", "1"]
+    proc = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "200/200" in proc.stdout  # SB3's progress bar
+    assert "Verdict: " in proc.stdout and "Monitor" not in proc.stderr
+
+
+def test_tensorboard_logging_works(tmp_path):
+    LSAC("MlpPolicy", "CartPoleSafe-v0", learning_starts=8, batch_size=8, tensorboard_log=str(tmp_path / "tb")).learn(16)
+    events = list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+    assert len(events) == 1 and events[0].stat().st_size > 0
+
+
+def test_gym_make_with_the_package_prefix_needs_no_import(tmp_path):
+    code = (
+        "import sys, gymnasium as gym; env = gym.make('sb3_lyapunov:CartPoleSafe-v0'); "
+        "print(env.unwrapped.__class__.__name__, 'sb3_lyapunov' in sys.modules)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["CartPoleSafeEnv", "True"]
+
+
+@pytest.mark.parametrize("algo", [LCPO, CPO])
+def test_trust_region_learn_shorter_than_one_iteration_warns(algo):
+    model = algo("MlpPolicy", "CartPoleSafe-v0", n_steps=64, batch_size=64, n_critic_updates=1, seed=0)
+    with pytest.warns(UserWarning, match=r"total_timesteps=32 is less than one iteration .* one full iteration of 64 steps"):
+        model.learn(32)
+    assert model.num_timesteps == 64
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        model.learn(64, reset_num_timesteps=False)
