@@ -16,6 +16,7 @@ import argparse
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch
 
 from sb3_lyapunov import LSAC
@@ -58,7 +59,8 @@ def verdict(result: SafetyEvalResult, steps: int) -> str:
         f"LSAC on {ENV_ID} after {steps} training steps, {result.n_episodes} evaluation episodes (deterministic):",
         f"  return      {result.mean_return:9.1f} +/- {result.std_return:.1f}",
         f"  cost        {result.mean_cost:9.3f} +/- {result.std_cost:.3f}",
-        f"  violations  {result.mean_violations:9.2f} +/- {result.std_violations:.2f} steps per episode",
+        f"  violations  {result.mean_violations:9.2f} +/- {result.std_violations:.2f} steps per episode "
+        f"({int(np.count_nonzero(result.episode_violations))} of {result.n_episodes} episodes have any)",
         f"  length      {result.mean_length:9.1f} of 250 steps",
         "",
         "What this means: the reward pays for holding the pole upright and pulls the cart towards x = 6,",

@@ -49,7 +49,7 @@ def test_main_job_takes_its_settings_from_the_zoo_file_and_a_budget_constant():
 def test_main_job_verdict_says_honestly_whether_the_policy_is_safe():
     job = load_main_job()
     safe = job.verdict(evaluation(250, [0, 1, 0, 0]), 10_000)
-    assert "Verdict: SAFE." in safe and "0.25 violating steps" in safe
+    assert "Verdict: SAFE." in safe and "0.25 violating steps" in safe and "1 of 4 episodes have any" in safe
     unsafe = job.verdict(evaluation(250, [3, 1]), 10_000)
     assert "Verdict: NOT SAFE YET." in unsafe and "2.00 violating steps" in unsafe
     fallen = job.verdict(evaluation(17, [0, 0]), 300)

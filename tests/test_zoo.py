@@ -485,11 +485,12 @@ def test_explicit_train_entry_point_works_with_hook_disabled(tmp_path):
 def test_explicit_enjoy_entry_point_works_with_hook_disabled(tmp_path):
     train = ["-m", "sb3_lyapunov.train", "--algo", "ssac", "--env", "CartPoleSafe-v0", *FAST, "-params", "learning_starts:16"]
     run_python(train, tmp_path, disable_hook=True)
-    run_python(
+    proc = run_python(
         ["-m", "sb3_lyapunov.enjoy", "--algo", "ssac", "--env", "CartPoleSafe-v0", "-f", "logs", "--no-render", "-n", "20"],
         tmp_path,
         disable_hook=True,
     )
+    assert "Mean episode cost: " in proc.stdout
 
 
 def test_zoo_optimize_with_sqlite_storage(tmp_path):
