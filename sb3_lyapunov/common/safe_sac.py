@@ -537,7 +537,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         Record the mean of each non-empty list of scalar tensors, after the finite check of the ``train()`` call.
 
-        The means and the largest absolute value of the trained parameters reach the host in one transfer.
+        The means and the sum of the trained parameters' norms (non-finite when any entry is) reach the host in one transfer.
 
         :param values: Log key -> tensors collected over the gradient steps (in the order they were computed).
         :return: Log key -> the recorded mean.
@@ -547,7 +547,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         keys = [key for key, tensors in values.items() if tensors]
         checks = [th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]
-        checks.append(self._training_snapshot.trained_max_abs().float())
+        checks.append(self._training_snapshot.trained_norm().float())
         *means, largest = th.stack(checks).tolist()
         if not math.isfinite(largest) or not all(math.isfinite(mean) for mean in means):
             damaged = self._training_snapshot.first_non_finite()

@@ -496,7 +496,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self._training_snapshot.take()
         try:
             self._update()
-            damaged = None if math.isfinite(self._training_snapshot.trained_max_abs().item()) else self._damaged()
+            damaged = None if math.isfinite(self._training_snapshot.trained_norm().item()) else self._damaged()
             if damaged is not None:
                 raise FloatingPointError(self._failure_message(f"a non-finite gradient or step reached {damaged}"))
         except Exception as error:

@@ -10,8 +10,6 @@ an optimizer's state during the failed call leaves no trace.
 
 from __future__ import annotations
 
-import math
-
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.save_util import recursive_getattr
@@ -89,12 +87,14 @@ class TrainingSnapshot:
                 for param in group["params"]:
                     param.grad = None
 
-    def trained_max_abs(self) -> th.Tensor:
+    def trained_norm(self) -> th.Tensor:
         """
-        :return: The largest absolute value over the parameters of the optimizers of the last :meth:`take` (a device
-            scalar, no host read): NaN or inf when a non-finite gradient or step reached one of them.
+        :return: A device scalar (no host read) that is NaN or inf when a non-finite gradient or step reached one of the
+            parameters of the optimizers of the last :meth:`take`: the sum of their L2 norms (finite exactly when every
+            entry is, short of an overflow past 1e19). ``torch._foreach_norm`` with ``ord=2`` is one fused pass, about
+            ten times faster on CPU than ``ord=inf``.
         """
-        return th.stack(th._foreach_norm(self._trained, ord=math.inf)).max()
+        return th.stack(th._foreach_norm(self._trained, ord=2)).sum()
 
     def first_non_finite(self) -> str | None:
         """
