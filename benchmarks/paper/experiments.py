@@ -286,6 +286,7 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     "lsac_in_edge_a3=0.8": (("decrease_rows", "'in_edge'"), ("alpha3", "0.8")),
     "lsac_in_edge_a3=0.5": (("decrease_rows", "'in_edge'"), ("alpha3", "0.5")),
     "lsac_target_actor": (("target_actor", "True"),),
+    "lsac_output=softplus": (("lyapunov_output", "'softplus'"),),
     # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
     # the linear decay of the multiplier's learning rate.
     "lsac_authors": (
@@ -308,11 +309,24 @@ SSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     "ssac_cg=0.99_d=0.1": (("cost_gamma", "0.99"), ("cost_limit", "0.1")),
 }
 
+#: The 5-seed decision between LSAC's default and the softplus head (``decide-lsac-<task>``), at the budgets of the
+#: final comparison of issue #13.
+DECIDE_LSAC_GROUPS = ("lsac", "lsac_output=softplus")
+DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
+DECIDE_SEEDS = (0, 1, 2, 3, 4)
+
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).
 SCREEN_STEPS = {"CartPoleSafe-v0": 20_000, "PointCircle-v0": 10_000}
 
 
-def screen(algo: str, env_id: str, steps: int, seeds: tuple[int, ...], groups: tuple[str, ...] | None = None) -> list[Job]:
+def screen(
+    algo: str,
+    env_id: str,
+    steps: int,
+    seeds: tuple[int, ...],
+    groups: tuple[str, ...] | None = None,
+    stage: str = "screen",
+) -> list[Job]:
     """
     Screening of LSAC variants (``LSAC_VARIANTS``) or SSAC settings (``SSAC_VARIANTS``) on one task: final evaluation
     only (no recovery, no certificate), so that a variant costs no more than its training.
@@ -322,13 +336,14 @@ def screen(algo: str, env_id: str, steps: int, seeds: tuple[int, ...], groups: t
     :param steps: Training steps per run.
     :param seeds: Seeds.
     :param groups: Only these variants (default: all).
+    :param stage: The experiment's name prefix (``screen``, or ``decide`` for the 5-seed decision).
     :return: The jobs, seed-major.
     """
     variants = {"lsac": LSAC_VARIANTS, "ssac": SSAC_VARIANTS}[algo]
     short = {"CartPoleSafe-v0": "cartpole", "PointCircle-v0": "pointcircle"}[env_id]
     names = groups or tuple(variants)
     return [
-        Job(f"screen_{algo}_{short}", name, algo, env_id, seed, steps, hyperparams=variants[name])
+        Job(f"{stage}_{algo}_{short}", name, algo, env_id, seed, steps, hyperparams=variants[name])
         for seed in seeds
         for name in names
     ]

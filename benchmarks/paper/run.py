@@ -42,6 +42,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report
 from experiments import (
     CERT_START_OUTSIDE,
+    DECIDE_LSAC_GROUPS,
+    DECIDE_SEEDS,
+    DECIDE_STEPS,
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
     SCREEN_STEPS,
@@ -81,6 +84,7 @@ EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-l
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
 EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
+EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -115,6 +119,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("onpolicy-") and name.endswith("-final"):
         final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
         return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
+    if name.startswith("decide-lsac-"):
+        env_id = ENVS[name.removeprefix("decide-lsac-")]
+        return screen("lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS, DECIDE_LSAC_GROUPS, "decide")
     if name.startswith("screen-"):
         _, algo, short = name.split("-")
         return screen(algo, ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
