@@ -32,7 +32,7 @@ from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update
 from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
-from sb3_lyapunov.common.snapshot import TrainingSnapshot
+from sb3_lyapunov.common.snapshot import TrainingSnapshot, restored_error
 from sb3_lyapunov.common.validation import (
     check_choice,
     check_finite,
@@ -509,7 +509,7 @@ class SafeSAC(CostLoggingMixin, SAC):
             self._training_snapshot.restore()
             data = self._non_finite_replay_data()
             if data is not None:
-                raise FloatingPointError(self._failure_message(data)) from error
+                raise self._training_error(data) from error
             raise
         finally:
             if switch is not None:
@@ -523,15 +523,12 @@ class SafeSAC(CostLoggingMixin, SAC):
         found = describe_non_finite_buffer(buffer, buffer.buffer_size if buffer.full else buffer.pos)
         return None if found is None else f"the replay buffer holds {found}: it comes from the data"
 
-    def _failure_message(self, first: str) -> str:
+    def _training_error(self, first: str) -> FloatingPointError:
         """
         :param first: The first non-finite quantity.
-        :return: The message of the ``FloatingPointError`` of a failed ``train()`` call.
+        :return: The ``FloatingPointError`` of a failed ``train()`` call.
         """
-        return (
-            f"{type(self).__name__}: non-finite training values in the train() call ending at update {self._n_updates}; "
-            f"the model was restored to its state before the call. First non-finite: {first}."
-        )
+        return restored_error(type(self).__name__, f"the train() call ending at update {self._n_updates}", first)
 
     def _record_means(self, values: dict[str, list[th.Tensor]]) -> dict[str, float]:
         """
@@ -562,7 +559,7 @@ class SafeSAC(CostLoggingMixin, SAC):
                     )
                 else:
                     first = f"a non-finite gradient reached {damaged} (the losses were finite)"
-            raise FloatingPointError(self._failure_message(first))
+            raise self._training_error(first)
         for key, mean in zip(keys, means, strict=True):
             self.logger.record(key, mean)
         return dict(zip(keys, means, strict=True))

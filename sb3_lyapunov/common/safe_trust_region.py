@@ -35,7 +35,7 @@ from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
-from sb3_lyapunov.common.snapshot import TrainingSnapshot
+from sb3_lyapunov.common.snapshot import TrainingSnapshot, restored_error
 from sb3_lyapunov.common.trust_region import (
     DualCase,
     LineSearchPoint,
@@ -498,14 +498,12 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             self._update()
             damaged = None if math.isfinite(self._training_snapshot.trained_norm().item()) else self._damaged()
             if damaged is not None:
-                raise FloatingPointError(self._failure_message(f"a non-finite gradient or step reached {damaged}"))
+                raise self._training_error(f"a non-finite gradient or step reached {damaged}")
         except Exception as error:
             self._training_snapshot.restore()
             data = describe_non_finite_buffer(self.rollout_buffer, len(self.rollout_buffer.observations))
             if data is not None:
-                raise FloatingPointError(
-                    self._failure_message(f"the rollout buffer holds {data}: it comes from the data")
-                ) from error
+                raise self._training_error(f"the rollout buffer holds {data}: it comes from the data") from error
             raise
 
     def _damaged(self) -> str:
@@ -514,15 +512,12 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """
         return self._training_snapshot.first_non_finite() or "the optimizers' parameters"
 
-    def _failure_message(self, first: str) -> str:
+    def _training_error(self, first: str) -> FloatingPointError:
         """
         :param first: The first non-finite quantity.
-        :return: The message of the ``FloatingPointError`` of a failed ``train()`` call.
+        :return: The ``FloatingPointError`` of a failed update.
         """
-        return (
-            f"{type(self).__name__}: non-finite training values in update {self._n_updates + 1}; the model was restored "
-            f"to its state before the update. First non-finite: {first}."
-        )
+        return restored_error(type(self).__name__, f"update {self._n_updates + 1}", first)
 
     def _update(self) -> None:
         """The body of :meth:`train`: critics, objective and constraint, dual, line search, logs."""
@@ -539,9 +534,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         losses = {"train/value_loss": value_loss, self._safety_loss_key: safety_loss}
         bad = [f"{key}={loss}" for key, loss in losses.items() if self.n_critic_updates > 0 and not math.isfinite(loss)]
         if bad:
-            raise FloatingPointError(
-                self._failure_message(f"the mean {', '.join(bad)} (diverging critics, too large learning rates)")
-            )
+            raise self._training_error(f"the mean {', '.join(bad)} (diverging critics, too large learning rates)")
 
         # 2. Objective, constraint and their gradients on the whole batch.
         actions = samples.actions

@@ -107,3 +107,18 @@ class TrainingSnapshot:
             if isinstance(value, th.Tensor) and value.is_floating_point() and not bool(th.isfinite(value).all()):
                 return name
         return None
+
+
+def restored_error(owner: str, failed: str, first: str) -> FloatingPointError:
+    """
+    The error of a training call whose state :meth:`TrainingSnapshot.restore` put back.
+
+    :param owner: The algorithm's name.
+    :param failed: What failed (``"the train() call ending at update 12"``, ``"update 3"``).
+    :param first: The first non-finite quantity, and where it comes from.
+    :return: The ``FloatingPointError`` to raise.
+    """
+    return FloatingPointError(
+        f"{owner}: non-finite training values in {failed}; the model was restored to its state before it. "
+        f"First non-finite: {first}."
+    )
