@@ -1,4 +1,4 @@
-"""README.md and docs/evaluation.md run as written: their Python snippets and shell lines, top to bottom, with tiny budgets.
+"""README.md and docs/*.md run as written: their Python snippets and shell lines, top to bottom, with tiny budgets.
 
 Every fenced ``python`` and ``bash`` block of a page is run in order in one temporary folder, the
 Python ones in one namespace (a later block may use what an earlier one made, as a reader's session
@@ -64,18 +64,25 @@ def shell_command(line: str) -> str | None:
     if "train_evaluate_certify.py" in command:
         command += " --steps 300 --episodes 2"
     if re.search(r"-m (rl_zoo3|sb3_lyapunov)\.train\b", command):
-        algo = re.search(r"--algo (\w+)", command).group(1)  # type: ignore[union-attr]
-        command = re.sub(r"(^|\s)-n \d+", r"\1-n 64", command)
-        command = re.sub(r"--eval-freq \d+", "--eval-freq 32", command)
-        command = re.sub(r"--n-trials \d+", "--n-trials 2", command)
-        command = re.sub(r"optimize_cost_limit:\S+", "optimize_cost_limit:1e9", command)
-        if " -n " not in command:
-            command += " -n 64"
-        command += " --n-eval-envs 1 --eval-episodes 2 --num-threads 1 --seed 0"
-        if "-optimize" in command:
-            command += " --n-evaluations 1 --sampler random --pruner none --no-optim-plots"
+        # A shell loop over algorithms (``for algo in lcpo cpo; do ... --algo $algo ...; done``) takes the settings of
+        # its first algorithm, and the extra arguments go before its ``; done``.
+        loop = command.endswith("; done")
+        body = command.removesuffix("; done") if loop else command
+        algo = re.search(r"--algo (\$?\w+)", body).group(1)  # type: ignore[union-attr]
+        if algo.startswith("$"):
+            algo = re.search(r"for \w+ in (\w+)", body).group(1)  # type: ignore[union-attr]
+        body = re.sub(r"(^|\s)-n \d+", r"\1-n 64", body)
+        body = re.sub(r"--eval-freq \d+", "--eval-freq 32", body)
+        body = re.sub(r"--n-trials \d+", "--n-trials 2", body)
+        body = re.sub(r"optimize_cost_limit:\S+", "optimize_cost_limit:1e9", body)
+        if " -n " not in body:
+            body += " -n 64"
+        body += " --n-eval-envs 1 --eval-episodes 2 --num-threads 1 --seed 0"
+        if "-optimize" in body:
+            body += " --n-evaluations 1 --sampler random --pruner none --no-optim-plots"
         tiny = ZOO_TINY_PARAMS.get(algo, "learning_starts:16")
-        command = command.replace("-params", f"-params {tiny}") if "-params" in command else f"{command} -params {tiny}"
+        body = body.replace("-params", f"-params {tiny}") if "-params" in body else f"{body} -params {tiny}"
+        command = f"{body}; done" if loop else body
     if re.search(r"-m (rl_zoo3|sb3_lyapunov)\.enjoy\b", command):
         command = re.sub(r"(^|\s)-n \d+", r"\1-n 100", command)
     return command
@@ -112,6 +119,10 @@ PAGES = {
         "run/evaluations.npz",
     ),
     "docs/evaluation.md": ("logs/sac/CartPoleSafe-v0_1/evaluations.npz", "curves.png", "curves.pdf", "recovery.png"),
+    "docs/lsac.md": (),
+    "docs/lcpo.md": (),
+    "docs/environments.md": (),
+    "docs/rl_zoo.md": ("logs/lsac/CartPoleSafe-v0_1", "halfcheetah.png", "study.db"),
 }
 
 
@@ -129,6 +140,8 @@ def test_page_runs_as_written_with_tiny_budgets(page, tmp_path):
             except Exception as exc:  # pragma: no cover - the message is the point
                 pytest.fail(f"{page} snippet failed: {type(exc).__name__}: {exc}\n{snippet}")
             continue
+        if language not in ("bash", "sh", "shell"):
+            continue  # configuration excerpts (yaml) and examples marked as not runnable here (text)
         for line in shell_lines(code):
             command = shell_command(line)
             if command is None:
