@@ -304,7 +304,7 @@ def pendulum() -> gym.Env:
     return CostInfoWrapper(env, cost_fn=lambda obs, action, info: max(abs(float(obs[2])) - 0.5, 0.0))
 
 
-def make_safe_sac(algo: type, fused_update: bool, critic_ensemble: bool = False) -> LSAC | SSAC:
+def make_safe_sac(algo: type, fused_update: bool, critic_ensemble: bool = False, finite_check: str = "auto") -> LSAC | SSAC:
     return algo(
         "MlpPolicy",
         pendulum(),
@@ -314,6 +314,7 @@ def make_safe_sac(algo: type, fused_update: bool, critic_ensemble: bool = False)
         seed=0,
         policy_kwargs={"net_arch": [16, 16], "critic_ensemble": critic_ensemble},
         fused_update=fused_update,
+        finite_check=finite_check,
     )
 
 
@@ -493,8 +494,8 @@ def count_host_reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 @pytest.mark.parametrize("algo", [LSAC, SSAC])
 def test_fast_update_reads_the_host_once_per_train_call(algo: type, monkeypatch: pytest.MonkeyPatch) -> None:
     per_call = {}
-    for fused_update in (True, False):
-        model = make_safe_sac(algo, fused_update=fused_update)
+    for fused_update in (True, False):  # finite_check="call", the GPU's default ("step" on a CPU reads once per step)
+        model = make_safe_sac(algo, fused_update=fused_update, finite_check="call")
         model.learn(400)
         if isinstance(model, LSAC):
             assert model.replay_buffer.edge_size >= 32, "the test needs the edge minibatch active"

@@ -91,33 +91,76 @@ def assert_same_state(first: dict[str, Any], second: dict[str, Any]) -> None:
 # --- 1. NaN/inf in a minibatch, a loss or a gradient never reaches the model ---
 
 
+def assert_finite_state(state: dict[str, Any]) -> None:
+    for name, value in state.items():
+        tensors = [value] if isinstance(value, th.Tensor) else list(_tensors(value))
+        assert all(bool(th.isfinite(t).all()) for t in tensors if t.is_floating_point()), f"{name} holds NaN/inf"
+
+
+def _tensors(tree: Any) -> Any:
+    if isinstance(tree, th.Tensor):
+        yield tree
+    elif isinstance(tree, dict):
+        for value in tree.values():
+            yield from _tensors(value)
+    elif isinstance(tree, (list, tuple)):
+        for value in tree:
+            yield from _tensors(value)
+
+
+#: ``finite_check`` -> the message's wording: "step" stops before the failing optimizer step, "call" restores the state.
+CHECKS = {"step": "every optimizer step is checked", "call": "restored"}
+
+
 @pytest.mark.parametrize("algo", OFF_POLICY)
 @pytest.mark.parametrize("fused_update", [True, False])
 @pytest.mark.parametrize("gradient_steps", [1, 4])
-def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(algo: type, fused_update: bool, gradient_steps: int):
-    model = make(algo, fused_update=fused_update)
+@pytest.mark.parametrize("finite_check", CHECKS)
+def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(
+    algo: type, fused_update: bool, gradient_steps: int, finite_check: str
+):
+    model = make(algo, fused_update=fused_update, finite_check=finite_check)
     model.learn(100)
     model.set_logger(configure(None, []))
     buffer = model.replay_buffer
     buffer.next_observations[: buffer.pos : 3, 0, 1] = np.nan  # stored without the checks of add(), never acted on
     before = trainable_state(model)
     with pytest.raises(
-        FloatingPointError, match=r"restored.*non-finite next observation .*next_observations\[0, 0, 1\].*data"
+        FloatingPointError,
+        match=rf"{CHECKS[finite_check]}.*non-finite next observation .*next_observations\[0, 0, 1\].*data",
     ):
         model.train(gradient_steps=gradient_steps, batch_size=32)
+    # "step": the first minibatch already holds a NaN, so the check stops the call before any optimizer step
     assert_same_state(before, trainable_state(model))
     assert 0.0 <= model.lagrange.value.item() <= model.lambda_max
+
+
+def test_finite_check_auto_is_step_on_cpu_and_checked():
+    assert make(LSAC).checks_each_step and make(SSAC, finite_check="auto").checks_each_step
+    assert not make(LSAC, finite_check="call").checks_each_step
+    with pytest.raises(ValueError, match=r"finite_check must be one of \('auto', 'step', 'call'\), got 'never'"):
+        make(SSAC, finite_check="never")
+
+
+@pytest.mark.parametrize("algo", OFF_POLICY)
+def test_both_finite_checks_train_the_same_model(algo: type):
+    states = []
+    for check in CHECKS:  # each model seeds the global generators when built: build and train one at a time
+        model = make(algo, finite_check=check, gradient_steps=2)
+        model.learn(120)
+        states.append(trainable_state(model))
+    assert_same_state(*states)
 
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
 @pytest.mark.parametrize("fused_update", [True, False])
 def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, fused_update: bool):
-    model = make(algo, fused_update=fused_update)
+    model = make(algo, fused_update=fused_update, finite_check="call")
     model.learn(100)
     model.set_logger(configure(None, []))
     before = trainable_state(model)
     hook = model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
-    with pytest.raises(FloatingPointError, match=r"non-finite gradient reached policy\.actor\.mu\.weight"):
+    with pytest.raises(FloatingPointError, match=r"restored.*non-finite gradient reached policy\.actor\.mu\.weight"):
         model.train(gradient_steps=1, batch_size=32)
     hook.remove()
     assert_same_state(before, trainable_state(model))
@@ -125,16 +168,53 @@ def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, 
     assert np.isfinite(model.logger.name_to_value["train/actor_loss"])
 
 
-def test_diverged_losses_name_the_first_one_and_restore():
-    model = make(LSAC)
+@pytest.mark.parametrize("algo", OFF_POLICY)
+@pytest.mark.parametrize("fused_update", [True, False])
+def test_nan_gradient_stops_the_step_that_would_apply_it(algo: type, fused_update: bool):
+    model = make(algo, fused_update=fused_update, finite_check="step")
+    model.learn(100)
+    model.set_logger(configure(None, []))
+    before = trainable_state(model)
+    hook = model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
+    with pytest.raises(
+        FloatingPointError,
+        match=r"the actor step after update 50;.*non-finite gradient of policy\.actor\.mu\.weight \(the actor loss",
+    ):
+        model.train(gradient_steps=1, batch_size=32)
+    hook.remove()
+    after = trainable_state(model)
+    assert_finite_state(after)
+    # the entropy and critic steps before it were taken; the actor and its optimizer are as before
+    assert_same_state(before["actor.optimizer"], after["actor.optimizer"])
+    actor = {key: value for key, value in after["policy"].items() if key.startswith("actor.")}
+    assert_same_state({key: before["policy"][key] for key in actor}, actor)
+    assert not th.equal(before["policy"]["critic.qf0.0.weight"], after["policy"]["critic.qf0.0.weight"])
+    model.train(gradient_steps=2, batch_size=32)  # trains on as before
+    assert np.isfinite(model.logger.name_to_value["train/actor_loss"])
+
+
+@pytest.mark.parametrize("finite_check", CHECKS)
+def test_diverged_losses_name_the_first_one_and_leave_the_critic_untouched(finite_check: str):
+    model = make(LSAC, finite_check=finite_check)
     model.learn(100)
     model.set_logger(configure(None, []))
     buffer = model.replay_buffer
     buffer.rewards[: buffer.pos, 0] = 1e38  # finite data whose squared TD error overflows
     before = trainable_state(model)
-    with pytest.raises(FloatingPointError, match=r"First non-finite: the mean train/critic_loss=inf"):
+    message = {
+        "call": r"restored.*First non-finite: the mean train/critic_loss=inf",
+        "step": r"the critic step after update 50;.*First non-finite: the critic loss inf",
+    }[finite_check]
+    with pytest.raises(FloatingPointError, match=message):
         model.train(gradient_steps=1, batch_size=32)
-    assert_same_state(before, trainable_state(model))
+    after = trainable_state(model)
+    assert_finite_state(after)
+    if finite_check == "call":
+        assert_same_state(before, after)
+    else:  # the entropy step before it was taken, not the critic's
+        assert_same_state(before["critic.optimizer"], after["critic.optimizer"])
+        critic = {key: value for key, value in after["policy"].items() if key.startswith("critic.")}
+        assert_same_state({key: before["policy"][key] for key in critic}, critic)
 
 
 class CorruptRollout(BaseCallback):

@@ -32,7 +32,7 @@ from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs, polyak_update
 from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
-from sb3_lyapunov.common.snapshot import TrainingSnapshot, restored_error
+from sb3_lyapunov.common.snapshot import TrainingSnapshot, restored_error, stopped_error
 from sb3_lyapunov.common.validation import (
     check_choice,
     check_finite,
@@ -50,6 +50,9 @@ from sb3_lyapunov.common.validation import (
 
 #: Warm-up actions (``warmup``): uniform random (SAC) or the initial policy's (the authors' code).
 WARMUPS = ("random", "policy")
+#: When a ``train()`` call checks for NaN/inf (``finite_check``): before every optimizer step (``"step"``), once per call
+#: with a copy of the state to restore (``"call"``), or ``"auto"``: ``"step"`` on a CPU, ``"call"`` on other devices.
+FINITE_CHECKS = ("auto", "step", "call")
 
 
 @contextmanager
@@ -106,7 +109,13 @@ class SafeSAC(CostLoggingMixin, SAC):
         for-loop Adam), no argument checks of the actor's distribution in the gradient steps (host
         synchronisations on a GPU; this model's own switch, not torch's global default; non-finite values still
         raise, once per ``train()`` call, see :meth:`_update_loop`), and subclass-specific savings. ``False``:
-        SB3's plain loops. On both paths a ``train()`` call that meets a NaN/inf restores the model's state.
+        SB3's plain loops. On both paths a NaN/inf of a minibatch, a loss or a gradient never reaches the model.
+    :param finite_check: How ``train()`` keeps NaN/inf out of the model (both raise ``FloatingPointError`` naming the
+        first non-finite quantity). ``"step"``: the minibatch, each loss and each gradient are checked before the
+        optimizer step that would apply them (one host read per step, free on a CPU); the failing step is not taken,
+        the steps before it are kept. ``"call"``: the trainable state is copied on entry to ``train()`` and restored
+        when the single check of the call's logged means and parameters fails (one host read per call, for GPUs; the
+        copy costs about 1.5 ms per call on a CPU). ``"auto"`` (default): ``"step"`` on a CPU, ``"call"`` otherwise.
     """
 
     replay_buffer: CostReplayBuffer  # type: ignore[assignment]
@@ -141,6 +150,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
+        finite_check: str = "auto",
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -230,6 +240,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         self.lambda_init = lambda_init
         self.lambda_parameterization = lambda_parameterization
         self.fused_update = bool(fused_update)
+        self.finite_check = check_choice(name, "finite_check", finite_check, FINITE_CHECKS)
         if _init_setup_model:
             self._setup_model()
 
@@ -358,9 +369,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         ent_coef = th.exp(self.log_ent_coef.detach())
         assert isinstance(self.target_entropy, float)
         ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
-        self.ent_coef_optimizer.zero_grad()
-        ent_coef_loss.backward()
-        self.ent_coef_optimizer.step()
+        self._optimizer_step(self.ent_coef_optimizer, ent_coef_loss, "entropy coefficient")
         return ent_coef, ent_coef_loss.detach()
 
     def _critic_step(
@@ -395,9 +404,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         current_q_values = self.critic(observations, actions)
         critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
         assert isinstance(critic_loss, th.Tensor)
-        self.critic.optimizer.zero_grad()
-        critic_loss.backward()
-        self.critic.optimizer.step()
+        self._optimizer_step(self.critic.optimizer, critic_loss, "critic")
         return critic_loss.detach()
 
     def _entropy_and_critic_steps(
@@ -458,9 +465,82 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         :param actor_loss: The actor's loss, minimised with the actor's optimizer.
         """
-        self.actor.optimizer.zero_grad()
-        actor_loss.backward()
-        self.actor.optimizer.step()
+        self._optimizer_step(self.actor.optimizer, actor_loss, "actor")
+
+    @property
+    def checks_each_step(self) -> bool:
+        """Whether ``train()`` checks each optimizer step before taking it (``finite_check``, ``"auto"`` resolved)."""
+        return self.finite_check == "step" or (self.finite_check == "auto" and self.device.type == "cpu")
+
+    def _optimizer_step(
+        self, optimizer: th.optim.Optimizer, loss: th.Tensor, what: str, grad_norm: bool = False
+    ) -> th.Tensor | None:
+        """
+        ``zero_grad``, ``backward`` and ``step`` of one optimizer on ``loss``. With :attr:`checks_each_step`, the loss
+        and the gradient are checked first, and the step is not taken when the loss is non-finite or a gradient entry's
+        square is (Adam would store it). One host read: the sum of the squared norms of the loss and of each gradient
+        tensor; only when that overflows are the parts checked one by one.
+
+        :param optimizer: The optimizer.
+        :param loss: Its loss (a scalar tensor).
+        :param what: What it trains, for the error message (``"critic"``).
+        :param grad_norm: Return the L2 norm of the gradient.
+        :return: The gradient's L2 norm over the optimizer's parameters (a device scalar) when asked, else ``None``.
+        :raises FloatingPointError: When the checked loss or gradient is non-finite.
+        """
+        optimizer.zero_grad()
+        loss.backward()
+        grads = [param.grad for group in optimizer.param_groups for param in group["params"] if param.grad is not None]
+        norms: list[th.Tensor] = []
+        if self.checks_each_step:
+            norms = list(th._foreach_norm([*grads, loss.detach().reshape(1)]))
+            if not math.isfinite(th.stack(norms).square().sum().item()):
+                self._check_step_exactly(optimizer, loss, what)
+            norms.pop()
+        elif grad_norm:
+            norms = list(th._foreach_norm(grads))
+        optimizer.step()
+        return th.linalg.vector_norm(th.stack(norms)) if grad_norm else None
+
+    def _check_step_exactly(self, optimizer: th.optim.Optimizer, loss: th.Tensor, what: str) -> None:
+        """
+        The exact check of :meth:`_optimizer_step`, when its one-read test overflowed.
+
+        :param optimizer: An optimizer whose parameters hold gradients.
+        :param loss: Its loss.
+        :param what: What it trains.
+        :raises FloatingPointError: When the loss is non-finite or an entry of a gradient has a non-finite square; the
+            message names the data where the replay buffer holds NaN/inf, else the loss or the first such parameter.
+        """
+        names = {id(param): f"policy.{name}" for name, param in self.policy.named_parameters()}
+        params = [param for group in optimizer.param_groups for param in group["params"] if param.grad is not None]
+        damaged = [param for param in params if not bool(th.isfinite(param.grad.square()).all())]  # type: ignore[union-attr]
+        loss_value = loss.item()
+        if math.isfinite(loss_value) and not damaged:
+            return  # finite, only large
+        first = self._non_finite_replay_data()
+        if first is None and not math.isfinite(loss_value):
+            first = f"the {what} loss {loss_value}; the networks produced NaN/inf (diverging critic, too large learning rates)"
+        if first is None:
+            first = f"a non-finite gradient of {names.get(id(damaged[0]), 'a parameter')} (the {what} loss was finite)"
+        raise self._training_error(first, f"the {what} step")
+
+    def _check_minibatch(self, data: CostReplayBufferSamples) -> None:
+        """
+        With :attr:`checks_each_step`, check a sampled minibatch before the gradient step that uses it (one host read).
+
+        :param data: The minibatch.
+        :raises FloatingPointError: When it holds a NaN/inf (named by a scan of the replay buffer where it comes from
+            there, else the minibatch as sampled, e.g. after ``VecNormalize``).
+        """
+        if not self.checks_each_step:
+            return
+        fields = (data.observations, data.actions, data.next_observations, data.rewards, data.costs)
+        if math.isfinite(th.stack([field.sum() for field in fields]).sum().item()):
+            return  # one host read; a sum that overflows is checked entry by entry
+        if not all(bool(th.isfinite(field).all()) for field in fields):
+            first = self._non_finite_replay_data() or "the sampled minibatch (as normalised), not the stored data"
+            raise self._training_error(first, "a minibatch")
 
     def _update_targets(self, gradient_step: int, extra: list[tuple[nn.Module, nn.Module]]) -> None:
         """
@@ -487,17 +567,20 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         The block of a ``train()`` call's gradient steps.
 
-        The model's trainable state (networks, targets, optimizers, lambda, entropy coefficient) is copied on entry
-        (:class:`~sb3_lyapunov.common.snapshot.TrainingSnapshot`); when the block raises, or when the finite check
-        of :meth:`_record_means` after it fails, the state is restored, so that no NaN/inf of a minibatch, a loss or
-        a gradient stays in the model.
+        With ``finite_check="call"``, the model's trainable state (networks, targets, optimizers, lambda, entropy
+        coefficient) is copied on entry (:class:`~sb3_lyapunov.common.snapshot.TrainingSnapshot`); when the block
+        raises, or when the finite check of :meth:`_record_means` after it fails, the state is restored, so that no
+        NaN/inf of a minibatch, a loss or a gradient stays in the model. With ``"step"``, nothing is copied: every
+        optimizer step is checked before it is taken (:meth:`_optimizer_step`, :meth:`_check_minibatch`).
 
         On the fast path (``fused_update``), this actor's distributions skip torch's argument checks within the
         block: each check is a host synchronisation on a GPU (SB3's Gaussian actor does three per call, six per
-        gradient step). The finite check, once per ``train()`` call, catches what they would. The switch is this
-        model's own (:mod:`sb3_lyapunov.common.distributions`): other models and threads keep their checks.
+        gradient step). The finite checks catch what they would. The switch is this model's own
+        (:mod:`sb3_lyapunov.common.distributions`): other models and threads keep their checks.
         """
-        self._training_snapshot.take()
+        snapshot = not self.checks_each_step
+        if snapshot:
+            self._training_snapshot.take()
         distribution = self.actor.action_dist
         switch = distribution if isinstance(distribution, (SquashedDiagGaussianSwitch, StateDependentNoiseSwitch)) else None
         previous = None if switch is None else switch.validate_args
@@ -505,8 +588,13 @@ class SafeSAC(CostLoggingMixin, SAC):
             switch.validate_args = False
         try:
             yield
+        except FloatingPointError:
+            if snapshot:
+                self._training_snapshot.restore()
+            raise  # the checks' own errors, which name the first non-finite quantity
         except Exception as error:
-            self._training_snapshot.restore()
+            if snapshot:
+                self._training_snapshot.restore()
             data = self._non_finite_replay_data()
             if data is not None:
                 raise self._training_error(data) from error
@@ -523,32 +611,42 @@ class SafeSAC(CostLoggingMixin, SAC):
         found = describe_non_finite_buffer(buffer, buffer.buffer_size if buffer.full else buffer.pos)
         return None if found is None else f"the replay buffer holds {found}: it comes from the data"
 
-    def _training_error(self, first: str) -> FloatingPointError:
+    def _training_error(self, first: str, step: str | None = None) -> FloatingPointError:
         """
         :param first: The first non-finite quantity.
+        :param step: The step that was not taken (``finite_check="step"``), e.g. ``"the critic step"``.
         :return: The ``FloatingPointError`` of a failed ``train()`` call.
         """
-        return restored_error(type(self).__name__, f"the train() call ending at update {self._n_updates}", first)
+        owner = type(self).__name__
+        if self.checks_each_step:
+            return stopped_error(owner, f"{step or 'a step'} after update {self._n_updates}", first)
+        return restored_error(owner, f"the train() call ending at update {self._n_updates}", first)
 
     def _record_means(self, values: dict[str, list[th.Tensor]]) -> dict[str, float]:
         """
         Record the mean of each non-empty list of scalar tensors, after the finite check of the ``train()`` call.
 
-        The means and the sum of the trained parameters' norms (non-finite when any entry is) reach the host in one transfer.
+        The means, and with ``finite_check="call"`` the sum of the trained parameters' norms (non-finite when any entry
+        is), reach the host in one transfer.
 
         :param values: Log key -> tensors collected over the gradient steps (in the order they were computed).
         :return: Log key -> the recorded mean.
         :raises FloatingPointError: If a mean or a parameter is NaN or infinite (the data holds NaN/inf, or the update
-            diverged); the model is then restored to its state before the ``train()`` call (see :meth:`_update_loop`)
-            and the message names the first non-finite quantity.
+            diverged); with ``finite_check="call"`` the model is then restored to its state before the ``train()``
+            call (see :meth:`_update_loop`). The message names the first non-finite quantity.
         """
         keys = [key for key, tensors in values.items() if tensors]
         checks = [th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]
-        checks.append(self._training_snapshot.trained_norm().float())
-        *means, largest = th.stack(checks).tolist()
+        snapshot = not self.checks_each_step
+        if snapshot:
+            checks.append(self._training_snapshot.trained_norm().float())
+        read = th.stack(checks).tolist() if checks else []
+        means, largest = read[: len(keys)], read[-1] if snapshot else 0.0
         if not math.isfinite(largest) or not all(math.isfinite(mean) for mean in means):
-            damaged = self._training_snapshot.first_non_finite()
-            self._training_snapshot.restore()
+            damaged = None
+            if snapshot:
+                damaged = self._training_snapshot.first_non_finite()
+                self._training_snapshot.restore()
             first = self._non_finite_replay_data()
             if first is None:
                 bad = [f"{key}={mean}" for key, mean in zip(keys, means, strict=True) if not math.isfinite(mean)]

@@ -122,3 +122,18 @@ def restored_error(owner: str, failed: str, first: str) -> FloatingPointError:
         f"{owner}: non-finite training values in {failed}; the model was restored to its state before it. "
         f"First non-finite: {first}."
     )
+
+
+def stopped_error(owner: str, failed: str, first: str) -> FloatingPointError:
+    """
+    The error of a training step that a check stopped before it was taken (nothing to restore).
+
+    :param owner: The algorithm's name.
+    :param failed: What failed (``"the critic step after update 12"``).
+    :param first: The first non-finite quantity, and where it comes from.
+    :return: The ``FloatingPointError`` to raise.
+    """
+    return FloatingPointError(
+        f"{owner}: non-finite training values in {failed}; every optimizer step is checked before it is taken, so none "
+        f"reached the model (the steps before it were kept). First non-finite: {first}."
+    )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
@@ -108,6 +107,9 @@ class LSAC(SafeSAC):
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         foreach Adam, and ``L_c(s, a)`` of the decrease evaluated without a graph (its gradient is
         not used). The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
+    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
+        before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
+        ``"step"`` on a CPU); see :class:`~sb3_lyapunov.common.safe_sac.SafeSAC`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -162,6 +164,7 @@ class LSAC(SafeSAC):
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
+        finite_check: str = "auto",
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -211,6 +214,7 @@ class LSAC(SafeSAC):
             lambda_max=lambda_max,
             lambda_parameterization=lambda_parameterization,
             fused_update=fused_update,
+            finite_check=finite_check,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
             use_sde_at_warmup=use_sde_at_warmup,
@@ -382,6 +386,7 @@ class LSAC(SafeSAC):
                 data = self.replay_buffer.sample(
                     batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
                 )
+                self._check_minibatch(data)
                 replay = _rows(data, slice(0, n))
                 if self.use_sde:
                     self.actor.reset_noise()
@@ -397,10 +402,9 @@ class LSAC(SafeSAC):
                 lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
                 lyapunov_values = self.lyapunov(replay.observations, replay.actions)
                 lyapunov_loss = 0.5 * F.mse_loss(lyapunov_values, lyapunov_target)
-                self.lyapunov.optimizer.zero_grad()
-                lyapunov_loss.backward()
-                logs["train/lyapunov_grad_norm"].append(th.nn.utils.clip_grad_norm_(self.lyapunov.parameters(), math.inf))
-                self.lyapunov.optimizer.step()
+                grad_norm = self._optimizer_step(self.lyapunov.optimizer, lyapunov_loss, "Lyapunov critic", grad_norm=True)
+                assert grad_norm is not None
+                logs["train/lyapunov_grad_norm"].append(grad_norm)
                 logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
                 logs["train/lyapunov_value"].append(lyapunov_values.detach().mean())
                 logs["train/lyapunov_target"].append(lyapunov_target.mean())

@@ -64,6 +64,9 @@ class SSAC(SafeSAC):
         :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
     :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
         and foreach Adam. The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
+    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
+        before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
+        ``"step"`` on a CPU); see :class:`~sb3_lyapunov.common.safe_sac.SafeSAC`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -111,6 +114,7 @@ class SSAC(SafeSAC):
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
         fused_update: bool = True,
+        finite_check: str = "auto",
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
@@ -151,6 +155,7 @@ class SSAC(SafeSAC):
             lambda_max=lambda_max,
             lambda_parameterization=lambda_parameterization,
             fused_update=fused_update,
+            finite_check=finite_check,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
             use_sde_at_warmup=use_sde_at_warmup,
@@ -199,6 +204,7 @@ class SSAC(SafeSAC):
         with self._update_loop():
             for gradient_step in range(gradient_steps):
                 data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                self._check_minibatch(data)
                 if self.use_sde:
                     self.actor.reset_noise()
                 actions_pi, log_prob = self.actor.action_log_prob(data.observations)
@@ -208,9 +214,7 @@ class SSAC(SafeSAC):
 
                 cost_target = self.cost_targets(data.costs, data.dones, data.next_observations, next_actions)
                 cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(data.observations, data.actions)[0], cost_target)
-                self.cost_critic.optimizer.zero_grad()
-                cost_critic_loss.backward()
-                self.cost_critic.optimizer.step()
+                self._optimizer_step(self.cost_critic.optimizer, cost_critic_loss, "cost critic")
                 logs["train/cost_critic_loss"].append(cost_critic_loss.detach())
 
                 with frozen(self.cost_critic.parameters()):
