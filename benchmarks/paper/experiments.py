@@ -315,6 +315,36 @@ DECIDE_LSAC_GROUPS = ("lsac", "lsac_output=softplus")
 DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
 DECIDE_SEEDS = (0, 1, 2, 3, 4)
 
+#: The authors' update schedule (50 gradient steps every 100 environment steps: half the gradient steps, so about half
+#: the cost of a run), screened for all three off-policy learners (``screen-schedule-<task>``) against their rows at
+#: one step per step (``offpolicy_<env>`` and ``investigate_lyapunov_output`` at the same budgets and seeds) before
+#: the final comparison of issue #13 may adopt it.
+SCHEDULE_50_100: tuple[tuple[str, str], ...] = (("train_freq", "100"), ("gradient_steps", "50"))
+SCHEDULE_GROUPS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
+    "lsac_gs50_tf100": ("lsac", SCHEDULE_50_100),
+    "lsac_output=softplus_gs50_tf100": ("lsac", (("lyapunov_output", "'softplus'"), *SCHEDULE_50_100)),
+    "ssac_gs50_tf100": ("ssac", SCHEDULE_50_100),
+    "sac_gs50_tf100": ("sac", SCHEDULE_50_100),
+}
+
+
+def schedule_screen(env_id: str, steps: int, seeds: tuple[int, ...]) -> list[Job]:
+    """
+    LSAC (default and softplus head), SSAC and SAC with the authors' schedule of 50 gradient steps every 100 steps.
+
+    :param env_id: The task.
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :return: The jobs, seed-major.
+    """
+    short = {"CartPoleSafe-v0": "cartpole", "PointCircle-v0": "pointcircle"}[env_id]
+    return [
+        Job(f"screen_schedule_{short}", group, algo, env_id, seed, steps, hyperparams=overrides)
+        for seed in seeds
+        for group, (algo, overrides) in SCHEDULE_GROUPS.items()
+    ]
+
+
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).
 SCREEN_STEPS = {"CartPoleSafe-v0": 20_000, "PointCircle-v0": 10_000}
 

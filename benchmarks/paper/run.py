@@ -60,6 +60,7 @@ from experiments import (
     off_policy,
     on_policy,
     on_policy_final,
+    schedule_screen,
     screen,
 )
 from resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
@@ -84,7 +85,7 @@ EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-l
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
 EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
-EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
+EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle", "screen-schedule-cartpole", "screen-schedule-pointcircle"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -122,6 +123,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("decide-lsac-"):
         env_id = ENVS[name.removeprefix("decide-lsac-")]
         return screen("lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS, DECIDE_LSAC_GROUPS, "decide")
+    if name.startswith("screen-schedule-"):
+        env_id = ENVS[name.removeprefix("screen-schedule-")]
+        return schedule_screen(env_id, steps or SCREEN_STEPS[env_id], seeds or SEEDS)
     if name.startswith("screen-"):
         _, algo, short = name.split("-")
         return screen(algo, ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
