@@ -37,8 +37,9 @@ from sb3_lyapunov.common.logging import CostLoggerCallback
 #: name -> (algorithm, extra constructor keywords). ``-plain``: SB3's plain update loops (``fused_update=False``);
 #: ``-ens``: the twin Q critic as one stacked ensemble; ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
 #: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default); ``lsac-softplus``: the
-#: one-unit softplus Lyapunov output instead of the 256-wide sum of squares (one 256 x 256 product less). A name ending in
-#: ``-bf16`` runs the same algorithm under ``torch.set_float32_matmul_precision("medium")`` (see ``BF16``).
+#: one-unit softplus Lyapunov output instead of the 256-wide sum of squares (one 256 x 256 product less); ``-call``: the
+#: finite check of a GPU (the state copied per ``train()`` call, one host read) instead of a CPU's check of each step.
+#: A name ending in ``-bf16`` runs the same algorithm under ``torch.set_float32_matmul_precision("medium")`` (see ``BF16``).
 ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "sac": (SAC, {}),
     "sac-fusedadam": (SAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
@@ -49,6 +50,8 @@ ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "lsac-softplus": (LSAC, {"lyapunov_output": "softplus"}),
     "ssac": (SSAC, {}),
     "ssac-plain": (SSAC, {"fused_update": False}),
+    "lsac-call": (LSAC, {"finite_check": "call"}),
+    "ssac-call": (SSAC, {"finite_check": "call"}),
 }
 #: Suffix of the variants timed with float32 matmuls computed in bfloat16 (``"medium"`` precision: oneDNN's AMX/AVX512-BF16
 #: kernels on CPUs that have them, bf16 or TF32 on CUDA), accumulating in float32. Not the same arithmetic as float32.
