@@ -309,6 +309,10 @@ SSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     "ssac_cg=0.99_d=0.1": (("cost_gamma", "0.99"), ("cost_limit", "0.1")),
 }
 
+#: The tuned SSAC of the final comparison (issue #13): of ``SSAC_VARIANTS``, the setting whose constraint acted on all
+#: three screened seeds, with no final violation at a return comparable to the others (``docs/results.md``).
+SSAC_TUNED: tuple[tuple[str, str], ...] = SSAC_VARIANTS["ssac_cg=0.99_d=0.1"]
+
 #: The 5-seed decision between LSAC's default and the softplus head (``decide-lsac-<task>``), at the budgets of the
 #: final comparison of issue #13.
 DECIDE_LSAC_GROUPS = ("lsac", "lsac_output=softplus")
