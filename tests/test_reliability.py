@@ -74,6 +74,19 @@ def make(algo: type, env: gym.Env | None = None, **kwargs: Any) -> Any:
     return algo("MlpPolicy", env, device="cpu", **{**params, **kwargs})
 
 
+def trained(algo: type, **kwargs: Any) -> Any:
+    """A small model after 100 steps of learning, with a silent logger (for direct ``train()`` calls)."""
+    model = make(algo, **kwargs)
+    model.learn(100)
+    model.set_logger(configure(None, []))
+    return model
+
+
+def nan_actor_gradient(model: Any) -> Any:
+    """:return: The hook handle that makes the gradient of the actor's mean layer NaN (``.remove()`` it)."""
+    return model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
+
+
 def trainable_state(model: Any) -> dict[str, Any]:
     """Deep copy of everything SB3 saves of a model's torch state (modules, optimizers, loose tensors)."""
     state_dicts, tensors = model._get_torch_save_params()
@@ -119,9 +132,7 @@ CHECKS = {"step": "every optimizer step is checked", "call": "restored"}
 def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(
     algo: type, fused_update: bool, gradient_steps: int, finite_check: str
 ):
-    model = make(algo, fused_update=fused_update, finite_check=finite_check)
-    model.learn(100)
-    model.set_logger(configure(None, []))
+    model = trained(algo, fused_update=fused_update, finite_check=finite_check)
     buffer = model.replay_buffer
     buffer.next_observations[: buffer.pos : 3, 0, 1] = np.nan  # stored without the checks of add(), never acted on
     before = trainable_state(model)
@@ -155,11 +166,9 @@ def test_both_finite_checks_train_the_same_model(algo: type):
 @pytest.mark.parametrize("algo", OFF_POLICY)
 @pytest.mark.parametrize("fused_update", [True, False])
 def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, fused_update: bool):
-    model = make(algo, fused_update=fused_update, finite_check="call")
-    model.learn(100)
-    model.set_logger(configure(None, []))
+    model = trained(algo, fused_update=fused_update, finite_check="call")
     before = trainable_state(model)
-    hook = model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
+    hook = nan_actor_gradient(model)
     with pytest.raises(FloatingPointError, match=r"restored.*non-finite gradient reached policy\.actor\.mu\.weight"):
         model.train(gradient_steps=1, batch_size=32)
     hook.remove()
@@ -171,11 +180,9 @@ def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, 
 @pytest.mark.parametrize("algo", OFF_POLICY)
 @pytest.mark.parametrize("fused_update", [True, False])
 def test_nan_gradient_stops_the_step_that_would_apply_it(algo: type, fused_update: bool):
-    model = make(algo, fused_update=fused_update, finite_check="step")
-    model.learn(100)
-    model.set_logger(configure(None, []))
+    model = trained(algo, fused_update=fused_update, finite_check="step")
     before = trainable_state(model)
-    hook = model.actor.mu.weight.register_hook(lambda grad: grad * math.nan)
+    hook = nan_actor_gradient(model)
     with pytest.raises(
         FloatingPointError,
         match=r"the actor step after update 50;.*non-finite gradient of policy\.actor\.mu\.weight \(the actor loss",
@@ -195,9 +202,7 @@ def test_nan_gradient_stops_the_step_that_would_apply_it(algo: type, fused_updat
 
 @pytest.mark.parametrize("finite_check", CHECKS)
 def test_diverged_losses_name_the_first_one_and_leave_the_critic_untouched(finite_check: str):
-    model = make(LSAC, finite_check=finite_check)
-    model.learn(100)
-    model.set_logger(configure(None, []))
+    model = trained(LSAC, finite_check=finite_check)
     buffer = model.replay_buffer
     buffer.rewards[: buffer.pos, 0] = 1e38  # finite data whose squared TD error overflows
     before = trainable_state(model)

@@ -490,14 +490,17 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         optimizer.zero_grad()
         loss.backward()
+        checked = self.checks_each_step
+        if not (checked or grad_norm):
+            optimizer.step()  # "call" path: nothing to compute here
+            return None
         grads = [param.grad for group in optimizer.param_groups for param in group["params"] if param.grad is not None]
-        norms: list[th.Tensor] = []
-        if self.checks_each_step:
+        if checked:  # one norm pass serves the check (with the loss as an extra entry) and the returned norm
             norms = list(th._foreach_norm([*grads, loss.detach().reshape(1)]))
             if not math.isfinite(th.stack(norms).square().sum().item()):
                 self._check_step_exactly(optimizer, loss, what)
             norms.pop()
-        elif grad_norm:
+        else:
             norms = list(th._foreach_norm(grads))
         optimizer.step()
         return th.linalg.vector_norm(th.stack(norms)) if grad_norm else None
