@@ -319,6 +319,39 @@ DECIDE_LSAC_GROUPS = ("lsac", "lsac_output=softplus")
 DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
 DECIDE_SEEDS = (0, 1, 2, 3, 4)
 
+#: The final equal-budget comparison of issue #13 (``offpolicy-<task>-final``): LSAC with the head that the 5-seed
+#: decision keeps (``"softplus"``: the ``"square"`` critic diverges on CartPole-Safe seed 1, ``docs/lsac.md``), the tuned
+#: SSAC and SB3's SAC, at the decision's budgets and seeds (so that its LSAC runs are the decision's own).
+FINAL_OFF_POLICY_HYPERPARAMS: dict[str, tuple[tuple[str, str], ...]] = {
+    "lsac": LSAC_VARIANTS["lsac_output=softplus"],
+    "ssac": SSAC_TUNED,
+    "sac": (),
+}
+
+
+def off_policy_final(
+    env_id: str, steps: int | None = None, seeds: tuple[int, ...] = DECIDE_SEEDS, experiment: str | None = None
+) -> list[Job]:
+    """
+    The final LSAC vs SSAC vs SAC comparison (claim (a)): ``FINAL_OFF_POLICY_HYPERPARAMS``, every learner on the same
+    seeds and budget, evaluated as :func:`off_policy` (recovery on CartPole-Safe and Point-Circle, LSAC's certificate).
+
+    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
+    :param seeds: Seeds.
+    :param experiment: Experiment name (default ``offpolicy_<env>``, as the CPU-scale runs: use another runs folder).
+    :return: The jobs, seed-major.
+    """
+    name = experiment or f"offpolicy_{env_id}"
+    n = steps or DECIDE_STEPS[env_id]
+    recovery = env_id in RECOVERY_MAGNITUDES
+    return [
+        Job(name, algo, algo, env_id, seed, n, hyperparams=hyperparams, recovery=recovery, certificate=algo == "lsac")
+        for seed in seeds
+        for algo, hyperparams in FINAL_OFF_POLICY_HYPERPARAMS.items()
+    ]
+
+
 #: The authors' update schedule (50 gradient steps every 100 environment steps: half the gradient steps, so about half
 #: the cost of a run), screened for all three off-policy learners (``screen-schedule-<task>``) against their rows at
 #: one step per step (``offpolicy_<env>`` and ``investigate_lyapunov_output`` at the same budgets and seeds) before

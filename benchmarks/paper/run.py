@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -59,6 +60,7 @@ from experiments import (
     lyapunov_output_point_circle,
     off_policy,
     on_policy,
+    off_policy_final,
     on_policy_final,
     schedule_screen,
     screen,
@@ -84,6 +86,7 @@ EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short
 EXPERIMENTS += ["ablation", "cpu-queue", "investigate-lambda-lr", "investigate-lambda-linear", "investigate-budget"]
 EXPERIMENTS += ["investigate-lyapunov-output", "investigate-lyapunov-output-pc"]
 EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
+EXPERIMENTS += ["offpolicy-cartpole-final", "offpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle", "screen-schedule-cartpole", "screen-schedule-pointcircle"]
 
@@ -120,6 +123,9 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("onpolicy-") and name.endswith("-final"):
         final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
         return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
+    if name.startswith("offpolicy-") and name.endswith("-final"):
+        final_env = ENVS[name.removeprefix("offpolicy-").removesuffix("-final")]
+        return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
     if name.startswith("decide-lsac-"):
         env_id = ENVS[name.removeprefix("decide-lsac-")]
         return screen("lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS, DECIDE_LSAC_GROUPS, "decide")
@@ -157,22 +163,54 @@ def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_
     return command
 
 
+#: The fields of a job that decide its training run (the others only name it or choose its evaluation).
+TRAINING_FIELDS = ("algo", "env_id", "seed", "steps", "env_kwargs", "hyperparams")
+
+
+def trained_twin(job: Job, folders: list[str]) -> str | None:
+    """
+    A finished training run of another experiment with the same training command as ``job``, so that a comparison
+    can take over the runs of an earlier stage instead of training them again (e.g. the final comparison of issue
+    #13 takes its LSAC runs from the 5-seed head decision).
+
+    :param job: The job.
+    :param folders: Experiment folders (``<runs>/<experiment>``) whose job folders may hold the twin.
+    :return: The twin's job folder (its ``job.json`` records a finished model), or None.
+    """
+    wanted = {key: job.to_dict()[key] for key in TRAINING_FIELDS}
+    for folder in folders:
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(f"--reuse-from {folder!r} is not a folder")
+        for name in sorted(os.listdir(folder)):
+            spec_path = os.path.join(folder, name, "job.json")
+            if not os.path.exists(spec_path):
+                continue
+            with open(spec_path) as file:
+                spec = json.load(file)
+            if {key: spec.get(key) for key in TRAINING_FIELDS} == wanted and os.path.exists(spec["model_path"]):
+                return os.path.join(folder, name)
+    return None
+
+
 def run_job(
     job: Job,
     runs: str,
     settings: dict[str, Any],
     checkpoint_every: int = CHECKPOINT_EVERY,
     results_csv: str | None = None,
+    reuse_from: list[str] | None = None,
 ) -> str:
     """
-    Train (unless already trained; resuming from the last checkpoint if there is one) and evaluate (unless already
-    evaluated) one job; then put its row into ``results_csv``.
+    Train (unless already trained; resuming from the last checkpoint if there is one; copying the training run of a
+    :func:`trained_twin` in ``reuse_from`` if there is one) and evaluate (unless already evaluated) one job; then put
+    its row into ``results_csv``.
 
     :param job: The job.
     :param runs: The runs directory.
     :param settings: Evaluation settings (``eval_episodes``, ``recovery_episodes``, ``cert_episodes``).
     :param checkpoint_every: Steps between checkpoints of the training run.
     :param results_csv: A per-run table (e.g. ``docs/results/runs.csv``) receiving the job's row, or None.
+    :param reuse_from: Experiment folders whose finished runs with the same training command are copied.
     :return: A one-line status.
     """
     job_dir = os.path.join(runs, job.experiment, job.name)
@@ -189,8 +227,17 @@ def run_job(
     model_path = os.path.join(run_folder, f"{job.env_id}.zip")
     spec_path = os.path.join(job_dir, "job.json")
     train_wall = None
+    reused = None
     checkpoint = latest_checkpoint(run_folder)  # removed when the final model is saved: the run is unfinished
-    if checkpoint is not None or not os.path.exists(model_path):
+    twin = trained_twin(job, reuse_from) if reuse_from and checkpoint is None and not os.path.exists(model_path) else None
+    if twin is not None:  # the same training run, finished in another experiment: its logs and model, not a new run
+        with open(os.path.join(twin, "job.json")) as file:
+            twin_spec = json.load(file)
+        shutil.rmtree(log_folder, ignore_errors=True)
+        shutil.copytree(os.path.dirname(twin_spec["model_path"]), run_folder)
+        train_wall = twin_spec["train_wall_s"]
+        reused = twin
+    elif checkpoint is not None or not os.path.exists(model_path):
         if checkpoint is None and os.path.exists(log_folder):  # interrupted before its first checkpoint: start again
             subprocess.run(["rm", "-rf", log_folder], check=True)
         # The training time of the earlier sessions up to the checkpoint (the steps after it are done again).
@@ -204,13 +251,16 @@ def run_job(
         with open(spec_path) as file:
             train_wall = json.load(file)["train_wall_s"]
     spec = {**job.to_dict(), "model_path": model_path, "train_wall_s": train_wall, **settings}
+    if reused:
+        spec["trained_as"] = os.path.abspath(reused)
     with open(spec_path, "w") as file:
         json.dump(spec, file, indent=1)
     start = time.time()
     with open(os.path.join(job_dir, "evaluate.log"), "w") as log:
         command = [sys.executable, os.path.abspath(__file__), "--evaluate", job_dir]
         subprocess.run(["nice", "-n", "5", *command], stdout=log, stderr=subprocess.STDOUT, check=True)
-    status = f"{job.experiment}/{job.name}: trained in {train_wall or 0:.0f} s, evaluated in {time.time() - start:.0f} s"
+    trained = f"training of {reused} copied" if reused else f"trained in {train_wall or 0:.0f} s"
+    status = f"{job.experiment}/{job.name}: {trained}, evaluated in {time.time() - start:.0f} s"
     if results_csv:
         report.update_runs_csv(results_csv, job_dir)
         status += f", row in {results_csv}"
@@ -418,6 +468,14 @@ def main() -> None:
         metavar="PATH",
         help="per-run table (e.g. docs/results/runs.csv) that receives each job's row (report.py's) when it is done",
     )
+    parser.add_argument(
+        "--reuse-from",
+        nargs="+",
+        default=None,
+        metavar="EXPERIMENT_DIR",
+        help="experiment folders (<runs>/<experiment>) whose finished runs with a job's training command are copied "
+        "instead of trained again",
+    )
     parser.add_argument("--evaluate", metavar="JOB_DIR", help=argparse.SUPPRESS)
     parser.add_argument("--dry-run", action="store_true", help="print the jobs and their zoo commands only")
     args = parser.parse_args()
@@ -448,7 +506,7 @@ def main() -> None:
 
     def work(job: Job) -> None:
         try:
-            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv)
+            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv, args.reuse_from)
         except subprocess.CalledProcessError as error:
             status = f"{job.experiment}/{job.name}: FAILED ({error}); see its train.log / evaluate.log"
         print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
