@@ -9,6 +9,7 @@ optimizer; the multiplier; the entropy coefficient), equal replay buffers, and e
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import pickle
@@ -203,3 +204,84 @@ def test_mujoco_env_snapshot_continues_exactly(tmp_path):
         np.testing.assert_equal(info_a, info_b)
         episodes += int(done_a[0])
     assert episodes >= 2
+
+
+@pytest.fixture()
+def run_py():
+    """benchmarks/paper/run.py as a module."""
+    import importlib.util
+
+    sys.path.insert(0, str(BENCHMARKS))
+    spec = importlib.util.spec_from_file_location("paper_run", BENCHMARKS / "run.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def finished_run(runs: pathlib.Path, job: Any, wall: float) -> pathlib.Path:
+    """A job folder as ``run_job`` leaves it after training (a model file, monitor rows, ``job.json``)."""
+    job_dir = runs / job.experiment / job.name
+    run = job_dir / "logs" / job.algo / f"{job.env_id}_1"
+    run.mkdir(parents=True)
+    (run / f"{job.env_id}.zip").write_bytes(b"model of " + job.name.encode())
+    (run / "0.monitor.csv").write_text("#\nr,l,t\n1.0,10,0.1\n")
+    spec = {**job.to_dict(), "model_path": str(run / f"{job.env_id}.zip"), "train_wall_s": wall}
+    (job_dir / "job.json").write_text(json.dumps(spec))
+    return job_dir
+
+
+def test_trained_twin_is_the_run_with_the_same_training_command(run_py, tmp_path):
+    Job = run_py.Job
+    softplus = (("lyapunov_output", "'softplus'"),)
+    decided = finished_run(
+        run_py, tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 1, 500, hyperparams=softplus), 7.0
+    )
+    finished_run(tmp_path, Job("decide", "lsac", "lsac", "CartPoleSafe-v0", 1, 500), 5.0)
+    unfinished = tmp_path / "decide" / "lsac_output=softplus_seed2"
+    unfinished.mkdir()  # training still under way: no job.json yet
+    folders = [str(tmp_path / "decide")]
+
+    final = Job("final", "lsac", "lsac", "CartPoleSafe-v0", 1, 500, hyperparams=softplus, recovery=True, certificate=True)
+    assert run_py.trained_twin(final, folders) == str(decided)  # name, recovery and certificate do not matter
+    for other in (
+        Job("final", "lsac", "lsac", "CartPoleSafe-v0", 2, 500, hyperparams=softplus),  # seed
+        Job("final", "lsac", "lsac", "CartPoleSafe-v0", 1, 600, hyperparams=softplus),  # steps
+        Job("final", "lsac", "lsac", "CartPoleSafe-v0", 1, 500, hyperparams=(("lyapunov_output", "'relu'"),)),
+        Job("final", "ssac", "ssac", "CartPoleSafe-v0", 1, 500, hyperparams=softplus),  # algorithm
+        Job("final", "lsac", "lsac", "CartPoleSafe-v0", 1, 500, env_kwargs=(("safe_x", 2.0),), hyperparams=softplus),
+    ):
+        assert run_py.trained_twin(other, folders) is None, other
+    with pytest.raises(FileNotFoundError, match="--reuse-from"):
+        run_py.trained_twin(final, [str(tmp_path / "missing")])
+
+
+def test_run_job_copies_the_twin_instead_of_training(run_py, tmp_path, monkeypatch):
+    Job = run_py.Job
+    softplus = (("lyapunov_output", "'softplus'"),)
+    twin = finished_run(
+        run_py, tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 0, 500, hyperparams=softplus), 7.0
+    )
+    commands = []
+
+    def fake_run(command, **kwargs):  # the evaluation subprocess writes result.json; training must not be started
+        commands.append(command)
+        assert "resumable_train.py" not in " ".join(command), "the twin's run is copied, not trained again"
+        job_dir = command[command.index("--evaluate") + 1]
+        with open(os.path.join(job_dir, "job.json")) as file:
+            spec = json.load(file)
+        with open(os.path.join(job_dir, "result.json"), "w") as file:
+            json.dump({"job": spec}, file)
+        return subprocess.CompletedProcess(command, 0)
+
+    monkeypatch.setattr(run_py.subprocess, "run", fake_run)
+    final = Job("final", "lsac", "lsac", "CartPoleSafe-v0", 0, 500, hyperparams=softplus, recovery=True, certificate=True)
+    status = run_py.run_job(final, str(tmp_path), {"eval_episodes": 2}, reuse_from=[str(tmp_path / "decide")])
+    assert f"training of {twin} copied" in status and len(commands) == 1
+    run = tmp_path / "final" / "lsac_seed0" / "logs" / "lsac" / "CartPoleSafe-v0_1"
+    assert (run / "CartPoleSafe-v0.zip").read_bytes() == b"model of lsac_output=softplus_seed0"
+    assert (run / "0.monitor.csv").exists()
+    with open(tmp_path / "final" / "lsac_seed0" / "job.json") as file:
+        spec = json.load(file)
+    assert spec["model_path"] == str(run / "CartPoleSafe-v0.zip")  # the copy is evaluated, with this job's settings
+    assert spec["train_wall_s"] == 7.0 and spec["trained_as"] == str(twin) and spec["recovery"] is True
