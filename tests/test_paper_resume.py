@@ -235,7 +235,7 @@ def test_trained_twin_is_the_run_with_the_same_training_command(run_py, tmp_path
     Job = run_py.Job
     softplus = (("lyapunov_output", "'softplus'"),)
     decided = finished_run(
-        run_py, tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 1, 500, hyperparams=softplus), 7.0
+        tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 1, 500, hyperparams=softplus), 7.0
     )
     finished_run(tmp_path, Job("decide", "lsac", "lsac", "CartPoleSafe-v0", 1, 500), 5.0)
     unfinished = tmp_path / "decide" / "lsac_output=softplus_seed2"
@@ -260,7 +260,7 @@ def test_run_job_copies_the_twin_instead_of_training(run_py, tmp_path, monkeypat
     Job = run_py.Job
     softplus = (("lyapunov_output", "'softplus'"),)
     twin = finished_run(
-        run_py, tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 0, 500, hyperparams=softplus), 7.0
+        tmp_path, Job("decide", "lsac_output=softplus", "lsac", "CartPoleSafe-v0", 0, 500, hyperparams=softplus), 7.0
     )
     commands = []
 
