@@ -267,6 +267,8 @@ class SafeSAC(CostLoggingMixin, SAC):
         # The fast path switches the argument checks of this actor's distribution off (no process-global flag).
         self.actor.action_dist = with_arg_check_switch(self.actor.action_dist)  # type: ignore[assignment]
         self._training_snapshot = TrainingSnapshot(self)
+        # checks_each_step as resolved at the start of the current train() call (read by every step of the call).
+        self._step_checks = self.checks_each_step
 
     # --- episode boundaries: the edge flag of an episode's first state comes from reset's cost ---
 
@@ -490,7 +492,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         optimizer.zero_grad()
         loss.backward()
-        checked = self.checks_each_step
+        checked = self._step_checks
         if not (checked or grad_norm):
             optimizer.step()  # "call" path: nothing to compute here
             return None
@@ -536,7 +538,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         :raises FloatingPointError: When it holds a NaN/inf (named by a scan of the replay buffer where it comes from
             there, else the minibatch as sampled, e.g. after ``VecNormalize``).
         """
-        if not self.checks_each_step:
+        if not self._step_checks:
             return
         fields = (data.observations, data.actions, data.next_observations, data.rewards, data.costs)
         if math.isfinite(th.stack([field.sum() for field in fields]).sum().item()):
@@ -581,7 +583,8 @@ class SafeSAC(CostLoggingMixin, SAC):
         gradient step). The finite checks catch what they would. The switch is this model's own
         (:mod:`sb3_lyapunov.common.distributions`): other models and threads keep their checks.
         """
-        snapshot = not self.checks_each_step
+        self._step_checks = self.checks_each_step
+        snapshot = not self._step_checks
         if snapshot:
             self._training_snapshot.take()
         distribution = self.actor.action_dist
@@ -640,7 +643,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         """
         keys = [key for key, tensors in values.items() if tensors]
         checks = [th.stack([t.reshape(()) for t in values[key]]).float().mean() for key in keys]
-        snapshot = not self.checks_each_step
+        snapshot = not self._step_checks
         if snapshot:
             checks.append(self._training_snapshot.trained_norm().float())
         read = th.stack(checks).tolist() if checks else []
@@ -679,7 +682,7 @@ class SafeSAC(CostLoggingMixin, SAC):
     # --- save / load ---
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "lagrange", "_critic_params", "_training_snapshot"]
+        return [*super()._excluded_save_params(), "lagrange", "_critic_params", "_training_snapshot", "_step_checks"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
