@@ -1,0 +1,58 @@
+"""benchmarks/versions.py: the ratios it reads from throughput.py's output and the after/before figure it prints."""
+
+import importlib.util
+import pathlib
+import sys
+
+import pytest
+
+VERSIONS = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "versions.py"
+
+#: A stand-in for a tree's throughput.py: prints the figures of its tree in throughput.py's format.
+FAKE_THROUGHPUT = """
+print("HalfCheetahSafe-v0: 3 rounds x 300 steps, 1 gradient step per env step, 1 torch thread")
+print("  sac              70.0 steps/s  [rounds: 70.0, 71.0, 69.0]")
+print("  ratio to sac in the same round: median [min, max]")
+print("    ssac/sac = {hc:.3f} [0.700, 0.900]  (ratio of medians 0.800)")
+print("CartPoleSafe-v0: 3 rounds x 300 steps, 1 gradient step per env step, 1 torch thread")
+print("    ssac/sac = {cp:.3f} [0.700, 0.900]  (ratio of medians 0.800)")
+"""
+
+
+@pytest.fixture(scope="module")
+def versions():
+    spec = importlib.util.spec_from_file_location("benchmark_versions", VERSIONS)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def tree(folder: pathlib.Path, hc: float, cp: float) -> str:
+    (folder / "benchmarks").mkdir(parents=True)
+    (folder / "benchmarks" / "throughput.py").write_text(FAKE_THROUGHPUT.format(hc=hc, cp=cp))
+    return str(folder)
+
+
+def test_ratios_are_read_per_environment(versions, tmp_path):
+    found = versions.ratios(tree(tmp_path / "a", 0.8, 0.75), [])
+    assert found == {("HalfCheetahSafe-v0", "ssac"): 0.8, ("CartPoleSafe-v0", "ssac"): 0.75}
+
+
+def test_bad_trees_are_named(versions, tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"no benchmarks/throughput\.py"):
+        versions.ratios(str(tmp_path), [])
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "throughput.py").write_text("print('no sac in --algos')")
+    with pytest.raises(RuntimeError, match="include sac in --algos"):
+        versions.ratios(str(tmp_path), [])
+
+
+def test_after_over_before_per_pair(versions, tmp_path, monkeypatch, capsys):
+    before, after = tree(tmp_path / "before", 0.8, 0.5), tree(tmp_path / "after", 0.6, 0.55)
+    monkeypatch.setattr(sys, "argv", ["versions.py", "--before", before, "--after", after, "--pairs", "2", "--", "-x"])
+    versions.main()
+    out = capsys.readouterr().out
+    assert "pair 1 (before first)" in out and "pair 2 (after first)" in out
+    assert "HalfCheetahSafe-v0 ssac: 0.750 [0.750, 0.750]" in out
+    assert "CartPoleSafe-v0 ssac: 1.100 [1.100, 1.100]" in out
