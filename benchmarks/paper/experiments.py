@@ -287,6 +287,9 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     "lsac_in_edge_a3=0.5": (("decrease_rows", "'in_edge'"), ("alpha3", "0.5")),
     "lsac_target_actor": (("target_actor", "True"),),
     "lsac_output=softplus": (("lyapunov_output", "'softplus'"),),
+    # Point-Circle: the multiplier starts 80x lower, so that (with log lambda's Adam steps of about the learning rate)
+    # it reaches 1 only after about 15 000 steps, after SAC's part has found the task's reward (docs/results.md).
+    "lsac_output=softplus_lambda_init=0.01": (("lyapunov_output", "'softplus'"), ("lambda_init", "0.01")),
     # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
     # the linear decay of the multiplier's learning rate.
     "lsac_authors": (
