@@ -1,4 +1,9 @@
-"""Shared test settings: one torch thread (fastest on small CPU machines, and deterministic)."""
+"""Shared test settings: one torch thread (fastest on small CPU machines, and deterministic); loading scripts."""
+
+import importlib.util
+import pathlib
+import types
+from collections.abc import Callable
 
 import pytest
 import torch
@@ -14,3 +19,17 @@ def _run_in_tmp_path(tmp_path, monkeypatch):
     """
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3_logs"))
+
+
+@pytest.fixture(scope="session")
+def load_script() -> Callable[[pathlib.Path, str], types.ModuleType]:
+    """A loader of a script that is not part of the package (``benchmarks/...``) as a module: ``load_script(path, name)``."""
+
+    def load(path: pathlib.Path, name: str) -> types.ModuleType:
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load

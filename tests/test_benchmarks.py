@@ -1,6 +1,5 @@
 """benchmarks/versions.py: the ratios it reads from throughput.py's output and the after/before figure it prints."""
 
-import importlib.util
 import pathlib
 import sys
 
@@ -20,12 +19,8 @@ print("    ssac/sac = {cp:.3f} [0.700, 0.900]  (ratio of medians 0.800)")
 
 
 @pytest.fixture(scope="module")
-def versions():
-    spec = importlib.util.spec_from_file_location("benchmark_versions", VERSIONS)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def versions(load_script):
+    return load_script(VERSIONS, "benchmark_versions")
 
 
 def tree(folder: pathlib.Path, hc: float, cp: float) -> str:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -21,12 +20,9 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 MAIN_JOB = REPO_ROOT / "examples" / "train_lsac_cartpole.py"
 
 
-def load_main_job() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("train_lsac_cartpole", MAIN_JOB)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def main_job(load_script) -> ModuleType:
+    return load_script(MAIN_JOB, "train_lsac_cartpole")
 
 
 def evaluation(length: int, violations: list[int]) -> SafetyEvalResult:
@@ -39,15 +35,15 @@ def evaluation(length: int, violations: list[int]) -> SafetyEvalResult:
     )
 
 
-def test_main_job_takes_its_settings_from_the_zoo_file_and_a_budget_constant():
-    job = load_main_job()
+def test_main_job_takes_its_settings_from_the_zoo_file_and_a_budget_constant(main_job):
+    job = main_job
     assert constructor_arguments("lsac", "CartPoleSafe-v0") == job.LSAC_SETTINGS
     assert job.LSAC_SETTINGS["policy"] == "MlpPolicy" and "n_timesteps" not in job.LSAC_SETTINGS
     assert isinstance(job.BUDGET, int) and job.BUDGET > 0
 
 
-def test_main_job_verdict_says_honestly_whether_the_policy_is_safe():
-    job = load_main_job()
+def test_main_job_verdict_says_honestly_whether_the_policy_is_safe(main_job):
+    job = main_job
     safe = job.verdict(evaluation(250, [0, 1, 0, 0]), 10_000)
     assert "Verdict: SAFE." in safe and "0.25 violating steps" in safe and "1 of 4 episodes have any" in safe
     unsafe = job.verdict(evaluation(250, [3, 1]), 10_000)

@@ -1,6 +1,5 @@
 """The report script of benchmarks/paper: how it refreshes the tables of docs/results.md and keeps earlier rows."""
 
-import importlib.util
 import json
 import pathlib
 
@@ -12,12 +11,8 @@ REPORT = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "paper" / 
 
 
 @pytest.fixture(scope="module")
-def report():
-    spec = importlib.util.spec_from_file_location("paper_report", REPORT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def report(load_script):
+    return load_script(REPORT, "paper_report")
 
 
 PAGE = """# Results
@@ -67,6 +62,21 @@ def test_with_earlier_rows_keeps_only_experiments_missing_now(report, tmp_path):
     merged = report.with_earlier_rows(now, str(earlier))
     assert merged.to_dict("list") == {"experiment": ["a", "a", "b", "b"], "seed": [0, 1, 0, 1]}
     assert report.with_earlier_rows(now, str(tmp_path / "missing.csv")) is now
+
+
+def test_markdown_summary_names_the_budget_of_each_row_when_they_differ(report):
+    columns = ["final_return", "final_cost", "final_violations", "final_length", "final_stochastic_return"]
+    columns += ["final_stochastic_cost", "final_stochastic_violations", "train_violating_episode_fraction"]
+    columns += ["train_cost_mean", "train_wall_s"]
+    runs = pd.DataFrame(
+        {"experiment": "screen", "env": "E", "group": ["a", "a", "b"], "steps": [10, 10, 50], "seed": [0, 1, 0]}
+        | {name: [1.0, 3.0, 5.0] for name in columns}
+    )
+    block = report.markdown_summary(report.summary_table(runs))["screen"]
+    assert block.startswith("**screen** (steps per run: 10, 50, per row)")
+    assert "| a, 10 steps | 2 (0,1) | 2.0 ± 1.4 |" in block and "| b, 50 steps | 1 (0) | 5.0 |" in block
+    same = report.markdown_summary(report.summary_table(runs[runs["group"] == "a"]))["screen"]
+    assert same.startswith("**screen** (10 steps per run)") and "| a | 2 (0,1) |" in same
 
 
 def test_seed_list(report):

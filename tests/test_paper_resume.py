@@ -207,16 +207,10 @@ def test_mujoco_env_snapshot_continues_exactly(tmp_path):
 
 
 @pytest.fixture()
-def run_py():
+def run_py(load_script):
     """benchmarks/paper/run.py as a module."""
-    import importlib.util
-
     sys.path.insert(0, str(BENCHMARKS))
-    spec = importlib.util.spec_from_file_location("paper_run", BENCHMARKS / "run.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BENCHMARKS / "run.py", "paper_run")
 
 
 def finished_run(runs: pathlib.Path, job: Any, wall: float) -> pathlib.Path:

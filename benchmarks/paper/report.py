@@ -273,7 +273,8 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
 def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
     """
     :param table: The summary table.
-    :return: One markdown table (mean +- SD) per experiment, with a heading line.
+    :return: One markdown table (mean +- SD) per experiment, with a heading line (an experiment whose groups ran with
+        different budgets names each row's).
     """
 
     def cell(row: pd.Series, name: str, digits: int) -> str:
@@ -284,8 +285,11 @@ def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
 
     blocks = {}
     for experiment, block in table.groupby("experiment", sort=False):
+        budgets = sorted(set(block["steps"]))
+        several = len(budgets) > 1
+        budget = ", ".join(str(steps) for steps in budgets)
         lines = [
-            f"**{experiment}** ({block['steps'].iloc[0]} steps per run)\n",
+            f"**{experiment}** ({f'steps per run: {budget}, per row' if several else f'{budget} steps per run'})\n",
             "| algorithm | seeds | final return | final safety cost | final violations | final length "
             "| stochastic: return | stochastic: safety cost | stochastic: violations "
             "| training episodes with a violation | training episode cost |",
@@ -293,7 +297,8 @@ def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
         ]
         for _, row in block.iterrows():
             lines.append(
-                f"| {row['group']} | {row['n_seeds']} ({row['seeds']}) | {cell(row, 'final_return', 1)} "
+                f"| {row['group']}{f', {row.steps} steps' if several else ''} | {row['n_seeds']} ({row['seeds']}) "
+                f"| {cell(row, 'final_return', 1)} "
                 f"| {cell(row, 'final_cost', 3)} | {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
                 f"| {cell(row, 'final_stochastic_return', 1)} | {cell(row, 'final_stochastic_cost', 3)} "
                 f"| {cell(row, 'final_stochastic_violations', 1)} "

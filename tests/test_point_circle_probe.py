@@ -1,0 +1,52 @@
+"""benchmarks/paper/point_circle_probe.py: the probed states, the action profile and where a speed profile turns."""
+
+import pathlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sb3_lyapunov  # noqa: F401
+
+PROBE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "paper" / "point_circle_probe.py"
+
+
+@pytest.fixture(scope="module")
+def probe(load_script):
+    return load_script(PROBE, "point_circle_probe")
+
+
+class Centering:
+    """A stand-in policy that drives towards ``x = 1`` at speed ``1 - x`` and turns by the heading."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        observation = np.atleast_2d(observation)
+        return np.stack([np.clip(1.0 - observation[:, 0], -1, 1), -observation[:, 2]], axis=1), None
+
+
+def test_probed_observation_is_the_environments_at_that_state(probe):
+    env = gym.make("PointCircle-v0")
+    env.reset(seed=0)
+    point = env.unwrapped
+    point.set_state(np.array([1.7, 0.0, 0.5]), np.zeros(3))
+    np.testing.assert_allclose(point._get_obs(), probe.observation_at(1.7, heading=0.5), atol=1e-6)
+
+
+def test_action_profile_is_the_deterministic_action_per_position(probe):
+    profile = probe.action_profile(Centering(), [-2.0, 0.0, 1.5, 3.0], heading=0.25)
+    np.testing.assert_allclose(profile, [[1.0, -0.25], [1.0, -0.25], [-0.5, -0.25], [-1.0, -0.25]])
+
+
+def test_sign_changes_find_the_centering_point_and_rises(probe):
+    xs = list(probe.PROBE_X)
+    speeds = probe.action_profile(Centering(), xs)[:, 0]
+    assert probe.sign_changes(xs, list(speeds)) == [(pytest.approx(1.0), "+-")]
+    assert probe.sign_changes([0.0, 1.0, 2.0, 3.0], [-1.0, 1.0, 1.0, -3.0]) == [(0.5, "-+"), (2.25, "+-")]
+    assert probe.sign_changes([0.0, 1.0], [0.5, 0.5]) == []
+
+
+def test_start_episode_reports_the_task_episode(probe):
+    result = probe.start_episode(Centering(), gym.make("PointCircle-v0"), seed=0)
+    # From the origin at heading 0 the stand-in drives straight to x = 1 and stays: no violation, no angular momentum.
+    assert result["violations"] == 0 and result["max_abs_x"] == pytest.approx(1.0, abs=1e-6)
+    assert result["return"] == pytest.approx(0.0, abs=1e-6) and result["y"] == pytest.approx(0.0, abs=1e-6)
