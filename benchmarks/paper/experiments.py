@@ -290,6 +290,12 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     # Point-Circle: the multiplier starts 80x lower, so that (with log lambda's Adam steps of about the learning rate)
     # it reaches 1 only after about 15 000 steps, after SAC's part has found the task's reward (docs/results.md).
     "lsac_output=softplus_lambda_init=0.01": (("lyapunov_output", "'softplus'"), ("lambda_init", "0.01")),
+    # The same with the feasible decrease rows (docs/lsac.md, "Feasibility"), so that lambda can settle below its bound.
+    "lsac_output=softplus_in_edge_lambda_init=0.01": (
+        ("lyapunov_output", "'softplus'"),
+        ("decrease_rows", "'in_edge'"),
+        ("lambda_init", "0.01"),
+    ),
     # The control of the Point-Circle mechanism: the same LSAC with its multiplier held at 1e-6 (no penalty).
     "lsac_output=softplus_no_penalty": (("lyapunov_output", "'softplus'"), ("lambda_init", "1e-6"), ("lambda_max", "1e-6")),
     # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
