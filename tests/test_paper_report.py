@@ -79,6 +79,27 @@ def test_markdown_summary_names_the_budget_of_each_row_when_they_differ(report):
     assert same.startswith("**screen** (10 steps per run)") and "| a | 2 (0,1) |" in same
 
 
+def test_tables_only_fill_the_named_tables_from_the_csv_alone(report, tmp_path):
+    columns = ["final_return", "final_cost", "final_violations", "final_length", "final_stochastic_return"]
+    columns += ["final_stochastic_cost", "final_stochastic_violations", "train_violating_episode_fraction"]
+    columns += ["train_cost_mean", "train_wall_s"]
+    results = tmp_path / "results"
+    results.mkdir()
+    rows = {"experiment": ["alpha", "alpha", "beta"], "env": "E", "group": "g", "steps": 10, "seed": [0, 1, 0]}
+    pd.DataFrame(rows | {name: [1.0, 3.0, 5.0] for name in columns}).to_csv(results / "runs.csv", index=False)
+    page = tmp_path / "results.md"
+    page.write_text(PAGE)
+    blocks = report.tables_from_csv(str(results), str(page), ["alpha"])
+    text = page.read_text()
+    assert list(blocks) == ["alpha"] and "| g | 2 (0,1) | 2.0 ± 1.4 |" in text and "| old | table |" not in text
+    assert "| gamma | stays |" in text and "<!-- table:beta -->\n\nText after" in text, "other tables are left alone"
+    assert (results / "summary.csv").exists()
+    with pytest.raises(SystemExit, match="no rows of gamma"):
+        report.tables_from_csv(str(results), None, ["gamma"])
+    with pytest.raises(SystemExit, match="no per-run table"):
+        report.tables_from_csv(str(tmp_path / "nowhere"), None)
+
+
 def test_seed_list(report):
     assert report.seed_list(pd.Series([2, 0, 1, 0])) == "0,1,2"
 

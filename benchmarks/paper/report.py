@@ -4,6 +4,8 @@ Tables and figures of ``docs/results.md`` from the runs of ``run.py``.
 ::
 
     python /work/main/benchmarks/paper/report.py --runs runs --out /work/main/docs
+    python /work/main/benchmarks/paper/report.py --tables-only --out /work/main/docs --doc /work/main/docs/results.md \
+        --experiments decide_lsac_cartpole   # from docs/results/runs.csv alone
 
 writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, training-time safety,
 certificates, recovery CSVs) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
@@ -503,6 +505,36 @@ def recovery_figure(members: list[dict[str, Any]], env_id: str, protocol: str, o
     plot(["recovery", *files, "--xlabel", xlabel, "--title", title, "-o", output])
 
 
+def tables_from_csv(out_results: str, doc: str | None, experiments: list[str] | None = None) -> dict[str, str]:
+    """
+    The summary tables from the per-run table alone (``<out_results>/runs.csv``, which ``run.py --results-csv``
+    keeps up to date run by run), without the runs' folders: rewrites ``summary.csv`` and, with ``doc``, fills
+    the page's markers of these experiments (and the ``runs`` table when ``experiments`` is ``None``).
+
+    :param out_results: The folder holding ``runs.csv`` (e.g. ``docs/results``).
+    :param doc: The markdown page to fill, or ``None``.
+    :param experiments: Only these experiments' tables (``None``: every table of ``runs.csv``).
+    :return: The markdown tables by name.
+    :raises SystemExit: If ``runs.csv`` is missing, or holds none of ``experiments``.
+    """
+    path = os.path.join(out_results, "runs.csv")
+    if not os.path.exists(path):
+        raise SystemExit(f"no per-run table {path!r} (run.py --results-csv writes it)")
+    runs = pd.read_csv(path)
+    summary = summary_table(runs)
+    summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format=FLOAT_FORMAT)
+    blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
+    if experiments is not None:
+        missing = sorted(set(experiments) - set(blocks))
+        if missing:
+            raise SystemExit(f"no rows of {', '.join(missing)} in {path!r}")
+        blocks = {name: blocks[name] for name in experiments}
+    print("\n".join(blocks.values()))
+    if doc:
+        fill_doc(doc, blocks)
+    return blocks
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", default="runs")
@@ -516,7 +548,19 @@ def main() -> None:
     parser.add_argument(
         "--doc", help="markdown page whose <!-- table:NAME --> markers receive the tables (e.g. docs/results.md)"
     )
+    parser.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="refresh only the tables, from <out>/results/runs.csv (no runs folder, no figures): for a session on "
+        "another machine than the runs' folders",
+    )
+    parser.add_argument("--experiments", nargs="+", help="with --tables-only: only these experiments' tables")
     args = parser.parse_args()
+    if args.tables_only:
+        tables_from_csv(os.path.join(args.out, "results"), args.doc, args.experiments)
+        return
+    if args.experiments:
+        parser.error("--experiments needs --tables-only")
     results = load_jobs(args.runs)
     if not results:
         raise SystemExit(f"no finished job (result.json) under {args.runs!r}")
