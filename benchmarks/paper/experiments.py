@@ -296,6 +296,14 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("decrease_rows", "'in_edge'"),
         ("lambda_init", "0.01"),
     ),
+    # The same with alpha3 = 0.05: with the "cost" candidate an in_edge row can only be <= 0 where the robot (at most
+    # 1 m per step) can cut its cost c by alpha3 * c in one step, i.e. c <= 1 / alpha3 (docs/results.md).
+    "lsac_output=softplus_in_edge_a3=0.05_lambda_init=0.01": (
+        ("lyapunov_output", "'softplus'"),
+        ("decrease_rows", "'in_edge'"),
+        ("alpha3", "0.05"),
+        ("lambda_init", "0.01"),
+    ),
     # The control of the Point-Circle mechanism: the same LSAC with its multiplier held at 1e-6 (no penalty).
     "lsac_output=softplus_no_penalty": (("lyapunov_output", "'softplus'"), ("lambda_init", "1e-6"), ("lambda_max", "1e-6")),
     # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
