@@ -203,6 +203,24 @@ def test_in_edge_rows_are_feasible_for_a_policy_that_leaves_delta_soon_enough(mo
     assert stay_segment_sum(model, [0.0, 0.5, 0.4, 0.3, 0.0], "cost", alpha3=0.8) > 0.0
 
 
+@pytest.mark.parametrize("alpha3", [0.8, 0.05])
+def test_cost_candidate_in_edge_rows_on_point_circle_need_a_cost_cut_the_robot_can_make(alpha3):
+    # With the exact "cost" critic an in_edge row is c(s'') e' - (1 - alpha3) c(s'): the next step must cut the
+    # cost by alpha3 * c(s'). The robot moves at most max_speed = 1 m per step, so from a state of cost c > 1 / alpha3
+    # no action can (Point-Circle, docs/results.md); below that bound the best action can.
+    env = gym.make("PointCircle-v0").unwrapped
+    env.reset(seed=0)
+    actions = [np.array([speed, turn]) for speed in np.linspace(-1, 1, 21) for turn in np.linspace(-1, 1, 9)]
+    bound = env.max_speed / alpha3
+    for cost in (0.5 * bound, 0.9 * bound, 1.1 * bound, 1.5 * bound):  # all inside max_position - 1
+        rows = []
+        for action in actions:
+            env.set_state(np.array([env.safe_x + cost, 3.0, 0.0]), np.zeros(3))
+            _, _, _, _, info = env.step(action)
+            rows.append(info["cost"] * (info["cost"] > 0) - (1 - alpha3) * cost)
+        assert (min(rows) <= 0) == (cost < bound), (alpha3, cost, min(rows))
+
+
 def test_in_edge_rows_ignore_the_rows_outside_delta(model):
     episode = state_costs_to_episode([0.0, 0.0, 0.5, 0.2, 0.0])
     table = value_table(episode["costs"])
