@@ -152,7 +152,7 @@ def test_lyapunov_target_cost_candidate_is_the_cost_and_has_no_target_net():
 
 
 def test_square_output_is_sum_of_squares_of_last_layer():
-    model = small_lsac()
+    model = small_lsac(lyapunov_output="square")
     net = model.lyapunov
     with th.no_grad():
         for param in net.parameters():
@@ -160,6 +160,18 @@ def test_square_output_is_sum_of_squares_of_last_layer():
         net.head.bias.copy_(th.arange(net.head.out_features, dtype=th.float32))
     expected = float(sum(i * i for i in range(net.head.out_features)))
     np.testing.assert_allclose(net(th.randn(4, 3), th.zeros(4, 1)).detach().numpy().ravel(), expected)
+
+
+def test_default_output_is_softplus_of_one_linear_unit():
+    model = small_lsac()
+    net = model.lyapunov
+    assert model.lyapunov_output == "softplus" and net.head.out_features == 1
+    with th.no_grad():
+        for param in net.parameters():
+            param.zero_()
+        net.head.bias.fill_(-2.0)
+    expected = np.log1p(np.exp(-2.0))
+    np.testing.assert_allclose(net(th.randn(4, 3), th.zeros(4, 1)).detach().numpy().ravel(), expected, rtol=1e-6)
 
 
 def test_lyapunov_delta_by_hand():
@@ -373,6 +385,15 @@ def test_short_learn_on_every_safe_env(env_id):
 
 
 # --- save / load ---
+
+
+def test_a_model_saved_with_another_head_loads_with_it(tmp_path):
+    model = small_lsac(lyapunov_output="square")
+    model.save(tmp_path / "square.zip")
+    loaded = LSAC.load(tmp_path / "square.zip", env=pendulum())
+    assert loaded.lyapunov_output == "square" and loaded.lyapunov.head.out_features == model.lyapunov.head.out_features > 1
+    obs, action = th.randn(5, 3), th.rand(5, 1) * 2 - 1
+    th.testing.assert_close(model.lyapunov(obs, action), loaded.lyapunov(obs, action))
 
 
 @pytest.mark.parametrize("parameterization", ["linear", "log"])

@@ -49,12 +49,11 @@ class LSAC(SafeSAC):
     ``Delta L > 0`` and is clamped to ``[0, lambda_max]``. Until D_Delta holds ``edge_batch_size``
     transitions, the actor steps as plain SAC and ``lambda`` stays frozen.
 
-    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"square"`` (sum of squares of the last
-    layer, as in the authors' LAC code) was chosen by measurement (``benchmarks/lyapunov_output.py``):
-    fitting a fresh critic to the CartPoleSafe-v0 cost (24% of random transitions have a positive cost,
-    3 seeds, 2000 steps), the paper's ``"relu"`` output collapsed to 0 and went dead (zero derivative) on
-    every edge transition, leaving their loss at its initial 1.2e-3, and ``"softplus"`` did the same
-    (vanishing derivative), while ``"square"`` fitted them (loss 6e-5, no dead edge transition).
+    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"softplus"`` was chosen in learning runs (issue #13,
+    ``docs/lsac.md``, "Design choices"): on CartPole-Safe, 5 seeds of 100 000 steps, its critic's loss stayed
+    below 0.1 (4 of the 5 final policies safe), while the ``"square"`` head (sum of squares of the last layer, the
+    authors' LAC code; the default before) diverged on seed 1 (loss 1e8). ``"square"`` and the paper's ``"relu"``
+    stay available by name.
 
     Hyperparameters of the paper (Table 1): actor lr 1e-4, critic and Lyapunov lr 3e-4, batch 256 for both
     buffers, tau 0.005, gamma 0.99; candidate, ``alpha3`` and target entropy per task.
@@ -83,7 +82,7 @@ class LSAC(SafeSAC):
     :param target_update_interval: Update the target networks every this many gradient steps.
     :param target_entropy: Target entropy when learning ``ent_coef`` (``"auto"``: ``-dim(A)``).
     :param lyapunov_candidate: ``"value"`` or ``"cost"``.
-    :param lyapunov_output: ``"square"`` (default), ``"relu"``, ``"softplus"`` or ``"linear"`` (the authors' code; not
+    :param lyapunov_output: ``"softplus"`` (default), ``"square"``, ``"relu"`` or ``"linear"`` (the authors' code; not
         constrained to be non-negative), see :class:`LyapunovCritic`.
     :param decrease_rows: Which rows of the edge minibatch ``Delta L`` averages over: ``"all"`` (default, the paper's
         condition over D_Delta) or ``"in_edge"`` (only the rows whose state is in Delta, ``e = 1``: the decrease
@@ -154,7 +153,7 @@ class LSAC(SafeSAC):
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
         lyapunov_candidate: str = "value",
-        lyapunov_output: str = "square",
+        lyapunov_output: str = "softplus",
         decrease_rows: str = "all",
         target_actor: bool = False,
         alpha3: float = 1.0,

@@ -40,7 +40,7 @@ class LyapunovCritic(BaseModel):
     :param features_dim: Number of features.
     :param activation_fn: Activation function of the hidden layers.
     :param normalize_images: Whether to divide images by 255.
-    :param output: ``"square"``, ``"relu"``, ``"softplus"`` or ``"linear"``.
+    :param output: ``"softplus"`` (default), ``"square"``, ``"relu"`` or ``"linear"``.
     """
 
     def __init__(
@@ -52,7 +52,7 @@ class LyapunovCritic(BaseModel):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
-        output: str = "square",
+        output: str = "softplus",
     ) -> None:
         super().__init__(
             observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
@@ -120,7 +120,7 @@ class LSACPolicy(SACPolicy):
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         lyapunov_net_arch: list[int] | None = None,
-        lyapunov_output: str = "square",
+        lyapunov_output: str = "softplus",
         use_lyapunov_target: bool = True,
         use_target_actor: bool = False,
         critic_ensemble: bool = False,
