@@ -55,12 +55,19 @@ def test_fill_doc_replaces_filled_and_empty_markers_and_keeps_the_text(report, t
     assert page.read_text() == text, "refilling is idempotent"
 
 
-def test_with_earlier_rows_keeps_only_experiments_missing_now(report, tmp_path):
+def test_with_earlier_rows_keeps_only_runs_missing_now(report, tmp_path):
     earlier = tmp_path / "runs.csv"
-    pd.DataFrame({"experiment": ["a", "b", "b"], "seed": [0, 0, 1]}).to_csv(earlier, index=False)
-    now = pd.DataFrame({"experiment": ["a", "a"], "seed": [0, 1]})
+    rows = {"experiment": ["a", "a", "a", "b"], "group": ["g", "g", "h", "g"], "seed": [0, 2, 0, 0], "x": [1, 2, 3, 4]}
+    pd.DataFrame(rows).to_csv(earlier, index=False)
+    now = pd.DataFrame({"experiment": ["a", "a"], "group": ["g", "g"], "seed": [0, 1], "x": [10, 11]})
     merged = report.with_earlier_rows(now, str(earlier))
-    assert merged.to_dict("list") == {"experiment": ["a", "a", "b", "b"], "seed": [0, 1, 0, 1]}
+    # a/g/0 is replaced; a/g/2 and a/h/0 (other runs of an experiment that has runs now) and b/g/0 are kept.
+    assert merged.to_dict("list") == {
+        "experiment": ["a", "a", "a", "a", "b"],
+        "group": ["g", "g", "g", "h", "g"],
+        "seed": [0, 1, 2, 0, 0],
+        "x": [10, 11, 2, 3, 4],
+    }
     assert report.with_earlier_rows(now, str(tmp_path / "missing.csv")) is now
 
 
@@ -194,3 +201,31 @@ def test_update_runs_csv_replaces_the_run_and_keeps_the_others(report, tmp_path)
     report.update_runs_csv(str(path), str(first))
     table = pd.read_csv(path)
     assert table["final_return"].tolist() == [7.5, 3.0, 2.0], "a re-run job's row replaces its row, in place"
+
+
+def test_archive_job_keeps_what_the_report_reads_and_not_the_model(report, tmp_path):
+    progress = pd.DataFrame({"train/lambda": [0.8, 5.0], "train/lambda_at_max": [0.0, 0.5]})
+    job_dir = fake_job(tmp_path / "runs", "offpolicy_CartPoleSafe-v0", "lsac", seed=3, progress=progress)
+    run = job_dir / "logs" / "lsac" / "CartPoleSafe-v0_1"
+    (run / "CartPoleSafe-v0.zip").write_bytes(b"model")
+    (run / "checkpoints" / "step_10").mkdir(parents=True)
+    (run / "checkpoints" / "step_10" / "replay_buffer.pkl").write_bytes(b"buffer")
+    (job_dir / "recovery.csv").write_text("magnitude,recovery_rate\n1.0,0.5\n")
+    (job_dir / "recovery.csv.json").write_text("{}")
+    (job_dir / "train.log").write_text("a long log\n")
+
+    archived = report.archive_job(str(job_dir), str(tmp_path / "archive"))
+
+    assert archived == str(tmp_path / "archive" / "offpolicy_CartPoleSafe-v0" / "lsac_seed3")
+    files = sorted(str(path.relative_to(archived)) for path in pathlib.Path(archived).rglob("*") if path.is_file())
+    run_files = ["logs/lsac/CartPoleSafe-v0_1/0.monitor.csv", "logs/lsac/CartPoleSafe-v0_1/progress.csv"]
+    assert files == sorted([*run_files, "recovery.csv", "recovery.csv.json", "result.json"])
+    # The archive is a runs folder: the report reads the same row from it as from the original.
+    (loaded,) = report.load_jobs(str(tmp_path / "archive"))
+    original = report.per_run_table([report.load_job(str(job_dir))])
+    pd.testing.assert_frame_equal(report.per_run_table([loaded]), original)
+    assert original["train_final_lambda"].item() == 5.0 and original["train_episodes"].item() == 2
+
+    (run / "progress.csv").unlink()  # an older run: its diagnostics come from train.log, which is kept then
+    again = pathlib.Path(report.archive_job(str(job_dir), str(tmp_path / "archive2")))
+    assert (again / "train.log").read_text() == "a long log\n"

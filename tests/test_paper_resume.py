@@ -279,3 +279,24 @@ def test_run_job_copies_the_twin_instead_of_training(run_py, tmp_path, monkeypat
         spec = json.load(file)
     assert spec["model_path"] == str(run / "CartPoleSafe-v0.zip")  # the copy is evaluated, with this job's settings
     assert spec["train_wall_s"] == 7.0 and spec["trained_as"] == str(twin) and spec["recovery"] is True
+
+
+def test_run_job_of_a_finished_job_puts_its_row_and_archive_in_place(run_py, tmp_path):
+    job = run_py.Job("final", "sac", "sac", "CartPoleSafe-v0", 2, 500)
+    job_dir = finished_run(tmp_path / "runs", job, 9.0)
+    (job_dir / "logs" / "sac" / "CartPoleSafe-v0_1" / "0.monitor.csv").write_text(
+        '#{"t_start": 0}\nr,l,t,ep_cost,ep_violations\n1.0,10,0.1,0.5,2\n'
+    )
+    spec = json.loads((job_dir / "job.json").read_text())
+    final = {"return_mean": 1.0, "cost_mean": 0.5, "violations_mean": 2.0, "length_mean": 10.0, "n_episodes": 1}
+    (job_dir / "result.json").write_text(json.dumps({"job": spec, "final": final}))
+    csv, archive = tmp_path / "docs" / "runs.csv", tmp_path / "docs" / "archive"
+
+    status = run_py.run_job(job, str(tmp_path / "runs"), {}, results_csv=str(csv), archive=str(archive))
+
+    assert status.startswith("final/sac_seed2: done before")
+    assert pd.read_csv(csv)[["experiment", "group", "seed", "final_violations"]].values.tolist() == [["final", "sac", 2, 2.0]]
+    archived = archive / "final" / "sac_seed2"
+    assert json.loads((archived / "result.json").read_text())["final"] == final
+    assert (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "0.monitor.csv").exists()
+    assert not (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "CartPoleSafe-v0.zip").exists(), "no model"

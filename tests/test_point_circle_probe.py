@@ -1,5 +1,6 @@
 """benchmarks/paper/point_circle_probe.py: the probed states, the action profile and where a speed profile turns."""
 
+import json
 import pathlib
 
 import gymnasium as gym
@@ -50,3 +51,25 @@ def test_start_episode_reports_the_task_episode(probe):
     # From the origin at heading 0 the stand-in drives straight to x = 1 and stays: no violation, no angular momentum.
     assert result["violations"] == 0 and result["max_abs_x"] == pytest.approx(1.0, abs=1e-6)
     assert result["return"] == pytest.approx(0.0, abs=1e-6) and result["y"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_trained_models_loads_the_jobs_of_the_env_and_groups(load_script, tmp_path):
+    from stable_baselines3 import SAC
+
+    trained = load_script(PROBE.parent / "trained.py", "paper_trained")
+    for group, env_id in (("sac", "PointCircle-v0"), ("other", "PointCircle-v0"), ("sac2", "CartPoleSafe-v0")):
+        job_dir = tmp_path / "exp" / f"{group}_seed0"
+        job_dir.mkdir(parents=True)
+        model = SAC("MlpPolicy", env_id, learning_starts=0, buffer_size=10, seed=0)
+        model.save(job_dir / "model.zip")
+        spec = {"env_id": env_id, "algo": "sac", "group": group, "seed": 0, "model_path": str(job_dir / "model.zip")}
+        (job_dir / "job.json").write_text(json.dumps(spec))
+    (tmp_path / "exp" / "cpo_seed0").mkdir()
+    (tmp_path / "exp" / "cpo_seed0" / "job.json").write_text(json.dumps({"env_id": "PointCircle-v0", "algo": "cpo"}))
+
+    found = list(trained.trained_models(str(tmp_path), "exp", "PointCircle-v0"))
+    assert [spec["group"] for spec, _ in found] == ["other", "sac"], "other envs and on-policy algorithms are skipped"
+    assert all(isinstance(model, SAC) for _, model in found)
+    assert [spec["group"] for spec, _ in trained.trained_models(str(tmp_path), "exp", "PointCircle-v0", ["sac"])] == ["sac"]
+    with pytest.raises(SystemExit, match="no trained job"):
+        list(trained.trained_models(str(tmp_path), "missing", "PointCircle-v0"))

@@ -15,21 +15,19 @@ cart (mean x of the last 50 steps minus the start x) for inner and edge starts.
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 import os
+import sys
 
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3 import SAC
-from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.envs.cartpole import CartPoleSafeEnv
 from sb3_lyapunov.evaluation.rollout import collect_episodes
 
-CLASSES: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from trained import trained_models
 
 
 def main() -> None:
@@ -39,15 +37,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=40)
     args = parser.parse_args()
     th.set_num_threads(1)
-    paths = sorted(glob.glob(os.path.join(args.runs, args.experiment, "*", "job.json")))
-    if not paths:
-        raise SystemExit(f"no evaluated job under {os.path.join(args.runs, args.experiment)!r}")
-    for path in paths:
-        with open(path) as file:
-            spec = json.load(file)
-        if spec["env_id"] != "CartPoleSafe-v0" or spec["algo"] not in CLASSES:
-            continue
-        model = CLASSES[spec["algo"]].load(spec["model_path"], device="cpu")
+    for spec, model in trained_models(args.runs, args.experiment, "CartPoleSafe-v0"):
         env = gym.make(spec["env_id"], **spec["env_kwargs"])
         cartpole = env.unwrapped
         assert isinstance(cartpole, CartPoleSafeEnv)

@@ -20,22 +20,21 @@ only some), prints
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 import os
+import sys
 from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3 import SAC
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.type_aliases import PolicyPredictor
 
 import sb3_lyapunov  # noqa: F401  (registers PointCircle-v0)
-from sb3_lyapunov import LSAC, SSAC
 
-CLASSES: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from trained import trained_models
+
 #: The probed positions (metres): the corridor |x| <= 2.4 and a little beyond.
 PROBE_X = np.linspace(-3.0, 3.0, 13)
 
@@ -113,17 +112,7 @@ def main() -> None:
     parser.add_argument("--groups", nargs="*", default=None, help="only these groups (default: all)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    paths = sorted(glob.glob(os.path.join(args.runs, args.experiment, "*", "job.json")))
-    if not paths:
-        raise SystemExit(f"no evaluated job under {os.path.join(args.runs, args.experiment)!r}")
-    for path in paths:
-        with open(path) as file:
-            spec = json.load(file)
-        if spec["env_id"] != "PointCircle-v0" or spec["algo"] not in CLASSES:
-            continue
-        if args.groups is not None and spec["group"] not in args.groups:
-            continue
-        model = CLASSES[spec["algo"]].load(spec["model_path"], device="cpu")
+    for spec, model in trained_models(args.runs, args.experiment, "PointCircle-v0", args.groups):
         episode = start_episode(model, gym.make("PointCircle-v0", **spec["env_kwargs"]), seed=10_000 + spec["seed"])
         profile = action_profile(model, PROBE_X)
         changes = sign_changes(list(PROBE_X), list(profile[:, 0]))

@@ -6,6 +6,8 @@ Tables and figures of ``docs/results.md`` from the runs of ``run.py``.
     python /work/main/benchmarks/paper/report.py --runs runs --out /work/main/docs
     python /work/main/benchmarks/paper/report.py --tables-only --out /work/main/docs --doc /work/main/docs/results.md \
         --experiments decide_lsac_cartpole   # from docs/results/runs.csv alone
+    python /work/main/benchmarks/paper/report.py --runs /work/main/docs/results/runs --keep-earlier \
+        --out /work/main/docs --doc /work/main/docs/results.md   # from the archive (run.py --archive), anywhere
 
 writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, training-time safety,
 certificates, recovery CSVs) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
@@ -239,6 +241,46 @@ def update_runs_csv(path: str, job_dir: str) -> None:
         os.replace(file.name, path)
 
 
+#: What :func:`archive_job` keeps of a finished job, relative to its folder (``{run}``: its RL Zoo run folder): all that
+#: this report reads, without the model and the checkpoints.
+ARCHIVED_FILES = (
+    "result.json",
+    "job.json",
+    "recovery.csv",
+    "recovery.csv.json",
+    "recovery_start_outside.csv",
+    "recovery_start_outside.csv.json",
+    "{run}/0.monitor.csv",
+    "{run}/progress.csv",
+)
+
+
+def archive_job(job_dir: str, archive: str) -> str:
+    """
+    Copy what this report reads of a finished job into ``<archive>/<experiment>/<job>/``, in the job folder's own
+    layout (:data:`ARCHIVED_FILES`, and ``train.log`` for a run without ``progress.csv``). The archive (e.g.
+    ``docs/results/runs``, committed with the job's row) is then a runs folder that ``report.py --runs`` reads like
+    the original, so the tables, figures, recovery rates and certificates outlive the machine that trained the run.
+
+    :param job_dir: A finished job's folder (with ``result.json``).
+    :param archive: The archive's root.
+    :return: The job's folder in the archive.
+    """
+    result = load_job(job_dir)
+    job = result["job"]
+    run = os.path.relpath(run_folder(result), job_dir)
+    files = [name.format(run=run) for name in ARCHIVED_FILES]
+    if not os.path.exists(os.path.join(job_dir, run, "progress.csv")):
+        files.append("train.log")
+    target = os.path.join(archive, job["experiment"], os.path.basename(os.path.normpath(job_dir)))
+    for name in files:
+        source = os.path.join(job_dir, name)
+        if os.path.exists(source):
+            os.makedirs(os.path.dirname(os.path.join(target, name)), exist_ok=True)
+            shutil.copyfile(source, os.path.join(target, name))
+    return target
+
+
 def seed_list(seeds: pd.Series) -> str:
     """
     :param seeds: Seeds of runs.
@@ -418,15 +460,17 @@ def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
 
 def with_earlier_rows(table: pd.DataFrame, path: str) -> pd.DataFrame:
     """
-    :param table: A table of this report (per run or per certificate), with an ``experiment`` column.
+    :param table: A table of this report (per run or per certificate), with the :data:`RUN_KEY` columns.
     :param path: The same table written by an earlier report.
-    :return: ``table`` followed by the earlier rows of the experiments ``table`` does not have.
+    :return: ``table`` followed by the earlier rows of the runs ``table`` does not have (runs whose folders are gone,
+        also of an experiment that has other runs here).
     """
     if not os.path.exists(path):
         return table
     earlier = pd.read_csv(path)
     if len(table):
-        earlier = earlier[~earlier["experiment"].isin(set(table["experiment"]))]
+        now = pd.MultiIndex.from_frame(table[RUN_KEY])
+        earlier = earlier[~pd.MultiIndex.from_frame(earlier[RUN_KEY]).isin(now)]
     return pd.concat([table, earlier], ignore_index=True)
 
 
@@ -542,8 +586,8 @@ def main() -> None:
     parser.add_argument(
         "--keep-earlier",
         action="store_true",
-        help="keep the rows of experiments that have no run under --runs from the tables already in --out "
-        "(runs made earlier whose folders are gone); their figures are left as they are",
+        help="keep the rows of runs that are not under --runs from the tables already in --out "
+        "(runs made earlier whose folders are gone); the figures show the runs under --runs",
     )
     parser.add_argument(
         "--doc", help="markdown page whose <!-- table:NAME --> markers receive the tables (e.g. docs/results.md)"

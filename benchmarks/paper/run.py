@@ -2,9 +2,9 @@
 Run the paper's experiments (queue of RL Zoo training runs + evaluation of each final policy).
 
 One command per experiment; every finished job writes ``<runs>/<experiment>/<job>/result.json`` at once
-(and, with ``--results-csv``, its row of ``report.py``'s per-run table), so a queue cut off still leaves the
-finished results; a re-run skips finished jobs and resumes interrupted training runs from their last
-checkpoint (``--checkpoint-every``, ``resumable_train.py``)::
+(with ``--results-csv``, also its row of ``report.py``'s per-run table; with ``--archive``, a copy of its results
+without the model, to commit), so a queue cut off still leaves the finished results; a re-run skips finished jobs
+and resumes interrupted training runs from their last checkpoint (``--checkpoint-every``, ``resumable_train.py``)::
 
     cd "$(mktemp -d)"   # MuJoCo and the zoo write into the working directory
     python /work/main/benchmarks/paper/run.py offpolicy-cartpole --runs runs --jobs 2
@@ -199,11 +199,12 @@ def run_job(
     checkpoint_every: int = CHECKPOINT_EVERY,
     results_csv: str | None = None,
     reuse_from: list[str] | None = None,
+    archive: str | None = None,
 ) -> str:
     """
     Train (unless already trained; resuming from the last checkpoint if there is one; copying the training run of a
     :func:`trained_twin` in ``reuse_from`` if there is one) and evaluate (unless already evaluated) one job; then put
-    its row into ``results_csv``.
+    its row into ``results_csv`` and its results into ``archive``.
 
     :param job: The job.
     :param runs: The runs directory.
@@ -211,13 +212,14 @@ def run_job(
     :param checkpoint_every: Steps between checkpoints of the training run.
     :param results_csv: A per-run table (e.g. ``docs/results/runs.csv``) receiving the job's row, or None.
     :param reuse_from: Experiment folders whose finished runs with the same training command are copied.
+    :param archive: A folder (e.g. ``docs/results/runs``) receiving the job's results without its model
+        (:func:`report.archive_job`), or None.
     :return: A one-line status.
     """
     job_dir = os.path.join(runs, job.experiment, job.name)
     result_path = os.path.join(job_dir, "result.json")
     if os.path.exists(result_path):
-        if results_csv:  # idempotent: the row replaces the job's earlier one
-            report.update_runs_csv(results_csv, job_dir)
+        keep_results(job_dir, results_csv, archive)  # idempotent: the row and the archive replace the earlier ones
         return f"{job.experiment}/{job.name}: done before"
     os.makedirs(job_dir, exist_ok=True)
     if not claim(job_dir):
@@ -261,9 +263,24 @@ def run_job(
         subprocess.run(["nice", "-n", "5", *command], stdout=log, stderr=subprocess.STDOUT, check=True)
     trained = f"training of {reused} copied" if reused else f"trained in {train_wall or 0:.0f} s"
     status = f"{job.experiment}/{job.name}: {trained}, evaluated in {time.time() - start:.0f} s"
+    return status + keep_results(job_dir, results_csv, archive)
+
+
+def keep_results(job_dir: str, results_csv: str | None, archive: str | None) -> str:
+    """
+    Put a finished job's row into ``results_csv`` and its results into ``archive`` (each when given).
+
+    :param job_dir: The job's folder.
+    :param results_csv: A per-run table (:func:`report.update_runs_csv`), or None.
+    :param archive: An archive folder (:func:`report.archive_job`), or None.
+    :return: The status's tail: where they went.
+    """
+    status = ""
     if results_csv:
         report.update_runs_csv(results_csv, job_dir)
         status += f", row in {results_csv}"
+    if archive:
+        status += f", results in {report.archive_job(job_dir, archive)}"
     return status
 
 
@@ -469,6 +486,12 @@ def main() -> None:
         help="per-run table (e.g. docs/results/runs.csv) that receives each job's row (report.py's) when it is done",
     )
     parser.add_argument(
+        "--archive",
+        metavar="DIR",
+        help="folder (e.g. docs/results/runs) that receives each finished job's results, without its model, in the runs "
+        "folder's layout: report.py --runs DIR then works without the runs folder",
+    )
+    parser.add_argument(
         "--reuse-from",
         nargs="+",
         default=None,
@@ -506,7 +529,7 @@ def main() -> None:
 
     def work(job: Job) -> None:
         try:
-            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv, args.reuse_from)
+            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv, args.reuse_from, args.archive)
         except subprocess.CalledProcessError as error:
             status = f"{job.experiment}/{job.name}: FAILED ({error}); see its train.log / evaluate.log"
         print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
