@@ -6,7 +6,7 @@ Tables and figures of ``docs/results.md`` from the runs of ``run.py``.
     python /work/main/benchmarks/paper/report.py --runs runs --out /work/main/docs
     python /work/main/benchmarks/paper/report.py --tables-only --out /work/main/docs --doc /work/main/docs/results.md \
         --experiments decide_lsac_cartpole   # from docs/results/runs.csv alone
-    python /work/main/benchmarks/paper/report.py --runs /work/main/docs/results/runs --keep-earlier \
+    python /work/main/benchmarks/paper/report.py --runs /work/main/docs/results/archive --keep-earlier \
         --out /work/main/docs --doc /work/main/docs/results.md   # from the archive (run.py --archive), anywhere
 
 writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, training-time safety,
@@ -259,7 +259,7 @@ def archive_job(job_dir: str, archive: str) -> str:
     """
     Copy what this report reads of a finished job into ``<archive>/<experiment>/<job>/``, in the job folder's own
     layout (:data:`ARCHIVED_FILES`, and ``train.log`` for a run without ``progress.csv``). The archive (e.g.
-    ``docs/results/runs``, committed with the job's row) is then a runs folder that ``report.py --runs`` reads like
+    ``docs/results/archive``, committed with the job's row) is then a runs folder that ``report.py --runs`` reads like
     the original, so the tables, figures, recovery rates and certificates outlive the machine that trained the run.
 
     :param job_dir: A finished job's folder (with ``result.json``).

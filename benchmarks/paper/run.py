@@ -212,7 +212,7 @@ def run_job(
     :param checkpoint_every: Steps between checkpoints of the training run.
     :param results_csv: A per-run table (e.g. ``docs/results/runs.csv``) receiving the job's row, or None.
     :param reuse_from: Experiment folders whose finished runs with the same training command are copied.
-    :param archive: A folder (e.g. ``docs/results/runs``) receiving the job's results without its model
+    :param archive: A folder (e.g. ``docs/results/archive``) receiving the job's results without its model
         (:func:`report.archive_job`), or None.
     :return: A one-line status.
     """
@@ -488,7 +488,7 @@ def main() -> None:
     parser.add_argument(
         "--archive",
         metavar="DIR",
-        help="folder (e.g. docs/results/runs) that receives each finished job's results, without its model, in the runs "
+        help="folder (e.g. docs/results/archive) that receives each finished job's results, without its model, in the runs "
         "folder's layout: report.py --runs DIR then works without the runs folder",
     )
     parser.add_argument(
