@@ -282,6 +282,20 @@ def test_point_circle_recovery_reset():
     assert not obs.any() and info == {"cost": 0.0, "violation": False}
 
 
+def test_point_circle_authors_start_distribution():
+    env = PointCircleEnv(reset_x_range=2.4, reset_y_range=10.0)
+    starts = np.array([env.reset(seed=seed)[0][:3] for seed in range(200)])
+    assert (np.abs(starts[:, 0]) <= 2.4).all() and (np.abs(starts[:, 1]) <= 10.0).all() and not starts[:, 2].any()
+    assert starts[:, 0].min() < -2.0 and starts[:, 0].max() > 2.0, "x covers the corridor"
+    assert starts[:, 1].min() < -8.0 and starts[:, 1].max() > 8.0
+    obs, _ = env.reset(seed=0, options={"recovery_magnitude": 5.0})
+    assert abs(obs[0]) == 5.0, "the recovery reset takes precedence"
+    default, ranged = PointCircleEnv(), PointCircleEnv(reset_x_range=0.0, reset_y_range=0.0)
+    assert not default.reset(seed=3)[0].any() and not ranged.reset(seed=3)[0].any()
+    with pytest.raises(ValueError, match="reset_x_range"):
+        PointCircleEnv(reset_x_range=-1.0)
+
+
 # ---------------------------------------------------------------------------------------------- HalfCheetah and Ant
 
 SPEED_ENVS = [(HalfCheetahSafeEnv, 8), (AntSafeEnv, 13)]  # class, index of qvel[0] in the observation

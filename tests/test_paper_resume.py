@@ -300,3 +300,26 @@ def test_run_job_of_a_finished_job_puts_its_row_and_archive_in_place(run_py, tmp
     assert json.loads((archived / "result.json").read_text())["final"] == final
     assert (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "0.monitor.csv").exists()
     assert not (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "CartPoleSafe-v0.zip").exists(), "no model"
+
+
+def test_train_env_kwargs_reach_the_training_run_only(run_py, tmp_path):
+    Job = run_py.Job
+    (job,) = [j for j in run_py.build_jobs("screen-lsac-pointcircle", 100, (0,), False) if "authors_starts" in j.group]
+    assert job.train_env_kwargs == (("reset_x_range", 2.4), ("reset_y_range", 10.0)) and job.env_kwargs == ()
+    command = run_py.train_command(job, "logs")
+    assert command[command.index("--env-kwargs") + 1 :][:2] == ["reset_x_range:2.4", "reset_y_range:10.0"]
+    both = Job("e", "g", "lsac", "PointCircle-v0", 0, 100, env_kwargs=(("safe_x", 2.0),), train_env_kwargs=(("safe_x", 3.0),))
+    command = run_py.train_command(both, "logs")
+    assert command[command.index("--env-kwargs") + 1] == "safe_x:3.0", "the training keywords win"
+    assert "--env-kwargs" not in run_py.train_command(Job("e", "g", "lsac", "PointCircle-v0", 0, 100), "logs")
+
+    # A twin must have trained on the same starts; a job.json written before the field counts as none.
+    plain = Job("decide", "lsac", "lsac", "PointCircle-v0", 0, 100)
+    twin = finished_run(tmp_path, plain, 1.0)
+    spec = json.loads((twin / "job.json").read_text())
+    del spec["train_env_kwargs"]
+    (twin / "job.json").write_text(json.dumps(spec))
+    folders = [str(tmp_path / "decide")]
+    assert run_py.trained_twin(Job("final", "lsac", "lsac", "PointCircle-v0", 0, 100), folders) == str(twin)
+    starts = Job("final", "lsac", "lsac", "PointCircle-v0", 0, 100, train_env_kwargs=(("reset_x_range", 2.4),))
+    assert run_py.trained_twin(starts, folders) is None

@@ -57,6 +57,8 @@ class Job:
     :param seed: Seed of the run (``--seed`` of the zoo).
     :param steps: Training steps (``-n`` of the zoo).
     :param env_kwargs: Environment keywords (``--env-kwargs`` of the zoo, and of the evaluation envs).
+    :param train_env_kwargs: More environment keywords for the training run only (``--env-kwargs`` of the zoo, over
+        ``env_kwargs``); the final policy is evaluated on the task that ``env_kwargs`` define.
     :param hyperparams: Hyperparameter overrides (``-params`` of the zoo, values as Python source).
     :param recovery: Run the recovery experiment on the final policy.
     :param certificate: Run the UUB certificate on the final policy.
@@ -69,6 +71,7 @@ class Job:
     seed: int
     steps: int
     env_kwargs: tuple[tuple[str, float], ...] = ()
+    train_env_kwargs: tuple[tuple[str, float], ...] = ()
     hyperparams: tuple[tuple[str, str], ...] = ()
     recovery: bool = False
     certificate: bool = False
@@ -82,6 +85,7 @@ class Job:
         """:return: The job as a JSON-serialisable dict."""
         data = dataclasses.asdict(self)
         data["env_kwargs"] = dict(self.env_kwargs)
+        data["train_env_kwargs"] = dict(self.train_env_kwargs)
         data["hyperparams"] = dict(self.hyperparams)
         return data
 
@@ -304,6 +308,10 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("alpha3", "0.05"),
         ("lambda_init", "0.01"),
     ),
+    # Trained from the authors' code's starts on Point-Circle (x ~ U(+-2.4), y ~ U(+-10); TRAIN_ENV_KWARGS), evaluated
+    # from the task's start (the origin): the corridor's paying strip |x| near 2.4 is then visited from the first
+    # episode instead of having to be found from the origin.
+    "lsac_output=softplus_authors_starts": (("lyapunov_output", "'softplus'"),),
     # The control of the Point-Circle mechanism: the same LSAC with its multiplier held at 1e-6 (no penalty).
     "lsac_output=softplus_no_penalty": (("lyapunov_output", "'softplus'"), ("lambda_init", "1e-6"), ("lambda_max", "1e-6")),
     # The authors' code's choices (Guarantee_Learning_Control, LSAC_V1.py / variant.py) on this package's task, except
@@ -317,6 +325,11 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("ent_coef_learning_rate", "1e-4"),
         ("warmup", "'policy'"),
     ),
+}
+
+#: Training-only environment keywords of some ``LSAC_VARIANTS`` (``Job.train_env_kwargs``): label -> keywords.
+TRAIN_ENV_KWARGS: dict[str, tuple[tuple[str, float], ...]] = {
+    "lsac_output=softplus_authors_starts": (("reset_x_range", 2.4), ("reset_y_range", 10.0)),
 }
 
 #: SSAC settings swept for issue #13 so that the tuned baseline's constraint is active (with the authors' cost
@@ -429,7 +442,16 @@ def screen(
     short = {"CartPoleSafe-v0": "cartpole", "PointCircle-v0": "pointcircle"}[env_id]
     names = groups or tuple(variants)
     return [
-        Job(f"{stage}_{algo}_{short}", name, algo, env_id, seed, steps, hyperparams=variants[name])
+        Job(
+            f"{stage}_{algo}_{short}",
+            name,
+            algo,
+            env_id,
+            seed,
+            steps,
+            hyperparams=variants[name],
+            train_env_kwargs=TRAIN_ENV_KWARGS.get(name, ()),
+        )
         for seed in seeds
         for name in names
     ]

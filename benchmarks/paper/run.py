@@ -156,15 +156,16 @@ def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_
     command = [sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "resumable_train.py")]
     command += ["--checkpoint-every", str(checkpoint_every), "--algo", job.algo, "--env", job.env_id]
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
-    if job.env_kwargs:
-        command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in job.env_kwargs]]
+    env_kwargs = {**dict(job.env_kwargs), **dict(job.train_env_kwargs)}
+    if env_kwargs:
+        command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in env_kwargs.items()]]
     if job.hyperparams:
         command += ["-params", *[f"{key}:{value}" for key, value in job.hyperparams]]
     return command
 
 
 #: The fields of a job that decide its training run (the others only name it or choose its evaluation).
-TRAINING_FIELDS = ("algo", "env_id", "seed", "steps", "env_kwargs", "hyperparams")
+TRAINING_FIELDS = ("algo", "env_id", "seed", "steps", "env_kwargs", "train_env_kwargs", "hyperparams")
 
 
 def trained_twin(job: Job, folders: list[str]) -> str | None:
@@ -187,6 +188,7 @@ def trained_twin(job: Job, folders: list[str]) -> str | None:
                 continue
             with open(spec_path) as file:
                 spec = json.load(file)
+            spec.setdefault("train_env_kwargs", {})  # a job from before the field trained on env_kwargs alone
             if {key: spec.get(key) for key in TRAINING_FIELDS} == wanted and os.path.exists(spec["model_path"]):
                 return os.path.join(folder, name)
     return None

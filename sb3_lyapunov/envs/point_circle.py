@@ -37,7 +37,9 @@ class PointCircleEnv(MujocoEnv, EzPickle):
 
     Reward ``(-y * vx + x * vy) / (1 + |sqrt(x^2 + y^2) - radius|)`` with ``(x, y)`` after the step and
     ``(vx, vy)`` the step's displacement. Cost ``max(|x| - safe_x, 0)``; violation ``|x| > violation_x``.
-    Never terminates (the registration truncates at 65 steps). Reset at the origin, heading 0.
+    Never terminates (the registration truncates at 65 steps). Reset at the origin, heading 0 (the paper); with
+    ``reset_x_range`` / ``reset_y_range`` at ``x ~ U(-reset_x_range, reset_x_range)``,
+    ``y ~ U(-reset_y_range, reset_y_range)``, heading 0 (the authors' code: 2.4 and 10).
 
     Disturbances for the recovery experiment:
 
@@ -54,6 +56,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
     :param max_speed: Forward speed of a full action (metres per step).
     :param max_turn: Turn of a full action (radians per step).
     :param max_position: ``x`` and ``y`` are clipped to ``[-max_position, max_position]``.
+    :param reset_x_range: Half-width of the uniform start ``x`` (``0``: the origin, the paper).
+    :param reset_y_range: Half-width of the uniform start ``y`` (``0``: the origin, the paper).
     :param render_mode: ``None``, ``"rgb_array"``, ``"depth_array"`` or ``"human"`` (gymnasium's MuJoCo renderer).
     :param kwargs: Passed to gymnasium's ``MujocoEnv`` (``width``, ``height``, ``camera_name``...).
     """
@@ -68,6 +72,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
         max_speed: float = 1.0,
         max_turn: float = 0.25,
         max_position: float = 40.0,
+        reset_x_range: float = 0.0,
+        reset_y_range: float = 0.0,
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
@@ -77,6 +83,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
         self.max_speed = check_finite("max_speed", max_speed, minimum=0.0, strictly_above=True)
         self.max_turn = check_finite("max_turn", max_turn, minimum=0.0, strictly_above=True)
         self.max_position = check_finite("max_position", max_position, minimum=0.0, strictly_above=True)
+        self.reset_x_range = check_finite("reset_x_range", reset_x_range, minimum=0.0)
+        self.reset_y_range = check_finite("reset_y_range", reset_y_range, minimum=0.0)
         self._impulse = 0.0
         self._recovery_magnitude: float | None = None
         MujocoEnv.__init__(
@@ -90,6 +98,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
             max_speed=max_speed,
             max_turn=max_turn,
             max_position=max_position,
+            reset_x_range=reset_x_range,
+            reset_y_range=reset_y_range,
             render_mode=render_mode,
             **kwargs,
         )
@@ -153,6 +163,9 @@ class PointCircleEnv(MujocoEnv, EzPickle):
             sign = 1.0 if self.np_random.random() < 0.5 else -1.0
             qpos[0] = min(self._recovery_magnitude, self.max_position) * sign
             qpos[1] = self.np_random.uniform(-10.0, 10.0)
+        elif self.reset_x_range > 0.0 or self.reset_y_range > 0.0:  # no draw at the default: the same streams as before
+            qpos[0] = self.np_random.uniform(-self.reset_x_range, self.reset_x_range)
+            qpos[1] = self.np_random.uniform(-self.reset_y_range, self.reset_y_range)
         self.set_state(qpos, np.zeros(self.model.nv))
         self._impulse = 0.0
         return self._get_obs()
