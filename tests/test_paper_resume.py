@@ -312,6 +312,16 @@ def test_train_env_kwargs_reach_the_training_run_only(run_py, tmp_path):
     command = run_py.train_command(both, "logs")
     assert command[command.index("--env-kwargs") + 1] == "safe_x:3.0", "the training keywords win"
     assert "--env-kwargs" not in run_py.train_command(Job("e", "g", "lsac", "PointCircle-v0", 0, 100), "logs")
+    final = run_py.build_jobs("offpolicy-pointcircle-final", None, (0,), False)
+    assert {j.group: j.train_env_kwargs for j in final} == dict.fromkeys(("lsac", "ssac", "sac"), job.train_env_kwargs)
+    assert all(j.env_kwargs == () for j in final), "evaluated on the task"
+    assert all(j.train_env_kwargs == () for j in run_py.build_jobs("offpolicy-cartpole-final", None, (0,), False))
+    # The screen's LSAC runs are the final comparison's own (same training command), as --reuse-from needs.
+    (lsac,) = [j for j in final if j.group == "lsac"]
+    screen = [j for j in run_py.build_jobs("screen-lsac-pointcircle", lsac.steps, (0,), False) if j.group == job.group]
+    assert [{k: j.to_dict()[k] for k in run_py.TRAINING_FIELDS} for j in screen] == [
+        {k: lsac.to_dict()[k] for k in run_py.TRAINING_FIELDS}
+    ]
 
     # A twin must have trained on the same starts; a job.json written before the field counts as none.
     plain = Job("decide", "lsac", "lsac", "PointCircle-v0", 0, 100)

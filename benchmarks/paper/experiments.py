@@ -327,10 +327,11 @@ LSAC_VARIANTS: dict[str, tuple[tuple[str, str], ...]] = {
     ),
 }
 
+#: The authors' code's Point-Circle starts, ``x ~ U(+-2.4)``, ``y ~ U(+-10)`` (``PointCircleEnv`` keywords).
+AUTHORS_STARTS: tuple[tuple[str, float], ...] = (("reset_x_range", 2.4), ("reset_y_range", 10.0))
+
 #: Training-only environment keywords of some ``LSAC_VARIANTS`` (``Job.train_env_kwargs``): label -> keywords.
-TRAIN_ENV_KWARGS: dict[str, tuple[tuple[str, float], ...]] = {
-    "lsac_output=softplus_authors_starts": (("reset_x_range", 2.4), ("reset_y_range", 10.0)),
-}
+TRAIN_ENV_KWARGS: dict[str, tuple[tuple[str, float], ...]] = {"lsac_output=softplus_authors_starts": AUTHORS_STARTS}
 
 #: SSAC settings swept for issue #13 so that the tuned baseline's constraint is active (with the authors' cost
 #: discount 0.5 and d = 0.5 its multiplier sat at its floor on CartPole-Safe): label -> ``-params`` overrides.
@@ -361,12 +362,19 @@ FINAL_OFF_POLICY_HYPERPARAMS: dict[str, tuple[tuple[str, str], ...]] = {
 }
 
 
+#: Training-only environment keywords of the final comparison, the same for all three learners: on Point-Circle they
+#: train from the authors' starts (the screen ``lsac_output=softplus_authors_starts``, ``docs/results.md``) and are
+#: evaluated from the task's start, the origin.
+FINAL_TRAIN_ENV_KWARGS: dict[str, tuple[tuple[str, float], ...]] = {"PointCircle-v0": AUTHORS_STARTS}
+
+
 def off_policy_final(
     env_id: str, steps: int | None = None, seeds: tuple[int, ...] = DECIDE_SEEDS, experiment: str | None = None
 ) -> list[Job]:
     """
     The final LSAC vs SSAC vs SAC comparison (claim (a)): ``FINAL_OFF_POLICY_HYPERPARAMS``, every learner on the same
-    seeds and budget, evaluated as :func:`off_policy` (recovery on CartPole-Safe and Point-Circle, LSAC's certificate).
+    seeds, budget and training starts (``FINAL_TRAIN_ENV_KWARGS``), evaluated on the task as :func:`off_policy`
+    (recovery on CartPole-Safe and Point-Circle, LSAC's certificate).
 
     :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
     :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
@@ -377,8 +385,20 @@ def off_policy_final(
     name = experiment or f"offpolicy_{env_id}"
     n = steps or DECIDE_STEPS[env_id]
     recovery = env_id in RECOVERY_MAGNITUDES
+    train_env_kwargs = FINAL_TRAIN_ENV_KWARGS.get(env_id, ())
     return [
-        Job(name, algo, algo, env_id, seed, n, hyperparams=hyperparams, recovery=recovery, certificate=algo == "lsac")
+        Job(
+            name,
+            algo,
+            algo,
+            env_id,
+            seed,
+            n,
+            train_env_kwargs=train_env_kwargs,
+            hyperparams=hyperparams,
+            recovery=recovery,
+            certificate=algo == "lsac",
+        )
         for seed in seeds
         for algo, hyperparams in FINAL_OFF_POLICY_HYPERPARAMS.items()
     ]
