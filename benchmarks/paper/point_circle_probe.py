@@ -13,8 +13,10 @@ only some), prints
   violating steps, largest ``|x|`` and the final position;
 - the deterministic action ``[speed, turn]`` at rest at ``(x, 0)`` for ``x`` in ``[-3, 3]``, heading 0 (facing +x),
   and where that speed changes sign. A speed that falls from + to - across the corridor is a *centering*
-  controller: it drives the robot towards that ``x`` from both sides, where the reward (the angular momentum
-  ``x * vy - y * vx``) is small; a policy that follows the circle keeps its speed up instead.
+  profile: facing +x, it drives the robot towards that ``x`` from both sides; a policy that circles at radius 15
+  keeps its speed up instead. The profile alone does not tell a policy that stands still (where the reward, the
+  angular momentum ``x * vy - y * vx``, is small) from one that turns to run along y inside the corridor: the
+  path from the start does.
 """
 
 from __future__ import annotations
