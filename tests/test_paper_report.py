@@ -229,3 +229,46 @@ def test_archive_job_keeps_what_the_report_reads_and_not_the_model(report, tmp_p
     (run / "progress.csv").unlink()  # an older run: its diagnostics come from train.log, which is kept then
     again = pathlib.Path(report.archive_job(str(job_dir), str(tmp_path / "archive2")))
     assert (again / "train.log").read_text() == "a long log\n"
+
+
+def recovery_rates(magnitudes, rates):
+    """A ``result.json`` entry of one recovery protocol, as run.py's evaluation writes it."""
+    return {"magnitude": magnitudes, "recovery_rate": rates, "n_episodes": [30] * len(rates)}
+
+
+def test_recovery_table_gives_each_run_its_rates_and_the_markdown_their_mean_over_policies(report, tmp_path):
+    results = []
+    for seed, impulse in enumerate(([1.0, 0.5], [0.0, 0.0])):
+        result = report.load_job(str(fake_job(tmp_path, "offpolicy_PointCircle-v0", "lsac", seed=seed)))
+        result["recovery"] = recovery_rates([0.0, 4.0], impulse)
+        results.append(result)
+    results[0]["recovery_start_outside"] = recovery_rates([5.0], [0.7])
+    results.append(report.load_job(str(fake_job(tmp_path, "offpolicy_PointCircle-v0", "sac", seed=0))))  # none
+
+    table = report.recovery_table(results)
+
+    assert len(table) == 5, "2 + 2 impulse magnitudes and 1 start-outside one; the run without recovery has no row"
+    assert set(table["protocol"]) == {"impulse", "start_outside"}
+    assert table.loc[(table.seed == 0) & (table.magnitude == 4.0), "recovery_rate"].item() == 0.5
+    lines = report.markdown_recovery(table).splitlines()
+    assert lines[2] == "| offpolicy_PointCircle-v0 | impulse | lsac | 2 (0,1) | 0: 0.50 ± 0.71, 4: 0.25 ± 0.35 |"
+    assert lines[3] == "| offpolicy_PointCircle-v0 | start outside | lsac | 1 (0) | 5: 0.70 |", "one policy: no SD"
+    assert len(lines) == 4
+
+
+def test_recovery_figure_folder_holds_only_the_plotted_runs(report, tmp_path, monkeypatch):
+    out_results = tmp_path / "results"
+    stale = out_results / "recovery" / "PointCircle-v0" / "lsac" / "seed7.csv"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("an earlier run's rates")
+    job_dir = fake_job(tmp_path / "runs", "offpolicy_PointCircle-v0", "lsac", seed=0)
+    (job_dir / "recovery.csv").write_text("magnitude,recovery_rate\n1.0,0.5\n")
+    (job_dir / "recovery.csv.json").write_text("{}")
+    plotted = []
+    monkeypatch.setattr(report, "plot", plotted.append)
+
+    report.recovery_figure([report.load_job(str(job_dir))], "PointCircle-v0", "impulse", str(out_results), str(tmp_path))
+
+    folder = out_results / "recovery" / "PointCircle-v0"
+    assert sorted(str(path.relative_to(folder)) for path in folder.rglob("*.csv")) == ["lsac/seed0.csv"]
+    assert plotted[0][1:2] == [str(folder / "lsac" / "seed0.csv")]

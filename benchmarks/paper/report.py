@@ -10,7 +10,7 @@ Tables and figures of ``docs/results.md`` from the runs of ``run.py``.
         --out /work/main/docs --doc /work/main/docs/results.md   # from the archive (run.py --archive), anywhere
 
 writes ``<out>/results/*.csv`` / ``*.json`` (per-run and mean +- SD tables, training-time safety,
-certificates, recovery CSVs) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
+certificates, recovery CSVs and ``recovery_runs.csv``) and ``<out>/figures/*.png`` with the evaluation toolkit's plot command
 (``python -m sb3_lyapunov.plot learning`` on RL Zoo's layout, ``python -m sb3_lyapunov.plot recovery``),
 and prints the tables as markdown. Learning curves come from the training monitor files (return, safety
 cost and violations of every training episode); the final numbers from the evaluation of each final
@@ -48,6 +48,9 @@ RUN_KEY = ["experiment", "group", "seed"]
 
 #: Moving-average window (episodes) of the off-policy learning curves (episodes are 250 / 65 steps; 50 on-policy).
 WINDOWS = {"CartPoleSafe-v0": 10, "PointCircle-v0": 10}
+
+#: The recovery protocols: the result.json key of each (``run.py``'s evaluation; the CSV's name is the key too).
+RECOVERY_PROTOCOLS = {"impulse": "recovery", "start_outside": "recovery_start_outside"}
 
 
 def load_job(job_dir: str) -> dict[str, Any]:
@@ -458,9 +461,60 @@ def certificates_table(results: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def recovery_table(results: list[dict[str, Any]]) -> pd.DataFrame:
+    """
+    :param results: Finished jobs.
+    :return: One row per run, recovery protocol (:data:`RECOVERY_PROTOCOLS`) and disturbance magnitude: its recovery
+        rate and number of episodes.
+    """
+    rows = []
+    for result in results:
+        job = result["job"]
+        for protocol, key in RECOVERY_PROTOCOLS.items():
+            rates = result.get(key)
+            if not rates:
+                continue
+            values = rates["magnitude"], rates["recovery_rate"], rates["n_episodes"]
+            for magnitude, rate, n_episodes in zip(*values, strict=True):
+                rows.append(
+                    {
+                        **{name: job[name] for name in RUN_KEY},
+                        "env": job["env_id"],
+                        "steps": job["steps"],
+                        "protocol": protocol,
+                        "magnitude": magnitude,
+                        "recovery_rate": rate,
+                        "n_episodes": n_episodes,
+                    }
+                )
+    columns = [*RUN_KEY, "env", "steps", "protocol", "magnitude", "recovery_rate", "n_episodes"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def markdown_recovery(frame: pd.DataFrame) -> str:
+    """
+    :param frame: The recovery table (:func:`recovery_table`).
+    :return: It as a markdown table: per experiment, protocol and algorithm the policies and, per magnitude, the mean
+        recovery rate over the policies (with the SD, ddof = 1, when there are several).
+    """
+    lines = [
+        "| experiment | protocol | algorithm | policies (seeds) | magnitude: recovery rate, mean ± SD over policies |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for (experiment, protocol, group), block in frame.groupby(["experiment", "protocol", "group"], sort=False):
+        rates = block.groupby("magnitude")["recovery_rate"].agg(["mean", "std"])
+        cells = [
+            f"{magnitude:g}: {row['mean']:.2f}" + (f" ± {row['std']:.2f}" if np.isfinite(row["std"]) else "")
+            for magnitude, row in rates.iterrows()
+        ]
+        policies = f"{block['seed'].nunique()} ({seed_list(block['seed'])})"
+        lines.append(f"| {experiment} | {protocol.replace('_', ' ')} | {group} | {policies} | {', '.join(cells)} |")
+    return "\n".join(lines) + "\n"
+
+
 def with_earlier_rows(table: pd.DataFrame, path: str) -> pd.DataFrame:
     """
-    :param table: A table of this report (per run or per certificate), with the :data:`RUN_KEY` columns.
+    :param table: A table of this report (per run, per certificate or per recovery rate), with the :data:`RUN_KEY` columns.
     :param path: The same table written by an earlier report.
     :return: ``table`` followed by the earlier rows of the runs ``table`` does not have (runs whose folders are gone,
         also of an experiment that has other runs here).
@@ -526,6 +580,8 @@ def recovery_figure(members: list[dict[str, Any]], env_id: str, protocol: str, o
     :param out_figures: Folder of the figures.
     """
     suffix = "" if protocol == "impulse" else "_start_outside"
+    # The folder holds the figure's CSVs only: those of runs that are not among ``members`` go.
+    shutil.rmtree(os.path.join(out_results, f"recovery{suffix}", env_id), ignore_errors=True)
     csvs: dict[str, list[str]] = {}
     for result in members:
         path = os.path.join(result["dir"], f"recovery{suffix}.csv")
@@ -615,9 +671,11 @@ def main() -> None:
 
     runs = per_run_table(results)
     certificates = certificates_table(results)
+    recovery = recovery_table(results)
     if args.keep_earlier:
         runs = with_earlier_rows(runs, os.path.join(out_results, "runs.csv"))
         certificates = with_earlier_rows(certificates, os.path.join(out_results, "certificates.csv"))
+        recovery = with_earlier_rows(recovery, os.path.join(out_results, "recovery_runs.csv"))
     runs.to_csv(os.path.join(out_results, "runs.csv"), index=False, float_format=FLOAT_FORMAT)
     summary = summary_table(runs)
     summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format=FLOAT_FORMAT)
@@ -626,6 +684,9 @@ def main() -> None:
     blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
     if len(certificates):
         blocks["certificates"] = markdown_certificates(certificates)
+    if len(recovery):
+        recovery.to_csv(os.path.join(out_results, "recovery_runs.csv"), index=False, float_format=FLOAT_FORMAT)
+        blocks["recovery"] = markdown_recovery(recovery)
     markdown = "\n".join(blocks.values())
     with open(os.path.join(out_results, "tables.md"), "w") as file:
         file.write(markdown)
