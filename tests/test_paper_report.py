@@ -243,17 +243,20 @@ def test_recovery_table_gives_each_run_its_rates_and_the_markdown_their_mean_ove
         result["recovery"] = recovery_rates([0.0, 4.0], impulse)
         results.append(result)
     results[0]["recovery_start_outside"] = recovery_rates([5.0], [0.7])
-    results.append(report.load_job(str(fake_job(tmp_path, "offpolicy_PointCircle-v0", "sac", seed=0))))  # none
+    results.insert(0, report.load_job(str(fake_job(tmp_path, "offpolicy_PointCircle-v0", "sac", seed=0))))
+    results[0]["recovery_start_outside"] = recovery_rates([5.0], [0.1])  # first, but the impulse rows come first
+    results.append(report.load_job(str(fake_job(tmp_path, "offpolicy_PointCircle-v0", "ssac", seed=0))))  # none
 
     table = report.recovery_table(results)
 
-    assert len(table) == 5, "2 + 2 impulse magnitudes and 1 start-outside one; the run without recovery has no row"
+    assert len(table) == 6, "2 + 2 impulse magnitudes and 1 + 1 start-outside ones; the run without recovery has none"
     assert set(table["protocol"]) == {"impulse", "start_outside"}
     assert table.loc[(table.seed == 0) & (table.magnitude == 4.0), "recovery_rate"].item() == 0.5
     lines = report.markdown_recovery(table).splitlines()
     assert lines[2] == "| offpolicy_PointCircle-v0 | impulse | lsac | 2 (0,1) | 0: 0.50 ± 0.71, 4: 0.25 ± 0.35 |"
-    assert lines[3] == "| offpolicy_PointCircle-v0 | start outside | lsac | 1 (0) | 5: 0.70 |", "one policy: no SD"
-    assert len(lines) == 4
+    assert lines[3] == "| offpolicy_PointCircle-v0 | start outside | sac | 1 (0) | 5: 0.10 |", "one policy: no SD"
+    assert lines[4] == "| offpolicy_PointCircle-v0 | start outside | lsac | 1 (0) | 5: 0.70 |"
+    assert len(lines) == 5
 
 
 def test_recovery_figure_folder_holds_only_the_plotted_runs(report, tmp_path, monkeypatch):

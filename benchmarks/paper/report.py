@@ -501,6 +501,10 @@ def markdown_recovery(frame: pd.DataFrame) -> str:
         "| experiment | protocol | algorithm | policies (seeds) | magnitude: recovery rate, mean ± SD over policies |",
         "| --- | --- | --- | --- | --- |",
     ]
+    order = {protocol: rank for rank, protocol in enumerate(RECOVERY_PROTOCOLS)}
+    frame = frame.sort_values(
+        ["experiment", "protocol"], key=lambda c: c.map(order) if c.name == "protocol" else c, kind="stable"
+    )
     for (experiment, protocol, group), block in frame.groupby(["experiment", "protocol", "group"], sort=False):
         rates = block.groupby("magnitude")["recovery_rate"].agg(["mean", "std"])
         cells = [
