@@ -1,0 +1,61 @@
+"""benchmarks/paper/compare.py: the exact permutation test between the learners of an experiment."""
+
+import pathlib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+COMPARE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "paper" / "compare.py"
+
+
+@pytest.fixture(scope="module")
+def compare(load_script):
+    return load_script(COMPARE, "paper_compare")
+
+
+def test_permutation_p_value_counts_the_splits_as_extreme_as_the_observed_one(compare):
+    # 3 against 3: 20 splits, and only the observed one and its mirror separate the zeros from the ones.
+    assert compare.permutation_p_value(np.zeros(3), np.ones(3)) == pytest.approx(2 / 20)
+    assert compare.permutation_p_value(np.ones(3), np.zeros(3)) == pytest.approx(2 / 20), "two-sided"
+    assert compare.permutation_p_value(np.full(4, 2.5), np.full(3, 2.5)) == 1.0, "no difference"
+    # 1 against 3 (values 0 | 1, 2, 3): |0 - 2| = 2 is reached by the split {0} and by {3} (|3 - 1| = 2): 2 of 4.
+    assert compare.permutation_p_value(np.array([0.0]), np.array([1.0, 2.0, 3.0])) == pytest.approx(2 / 4)
+    # Decimal values: the mirror split's difference, summed in another order, still counts (2 of 6 splits).
+    assert compare.permutation_p_value(np.array([0.1, 0.2]), np.array([0.3, 0.1 + 0.2])) == pytest.approx(2 / 6)
+
+
+def test_permutation_p_value_draws_splits_when_there_are_too_many_to_enumerate(compare, monkeypatch):
+    rng = np.random.default_rng(1)
+    first, second = rng.normal(0.0, 1.0, 6), rng.normal(1.0, 1.0, 6)
+    exact = compare.permutation_p_value(first, second)
+    monkeypatch.setattr(compare, "MAX_SPLITS", 400)  # 924 splits: drawn at random now
+    assert compare.permutation_p_value(first, second) == pytest.approx(exact, abs=0.06)
+
+
+def test_permutation_p_value_refuses_missing_values(compare):
+    with pytest.raises(ValueError, match="NaN"):
+        compare.permutation_p_value(np.array([1.0, np.nan]), np.array([0.0]))
+    with pytest.raises(ValueError, match="both groups need runs, got 0 and 1"):
+        compare.permutation_p_value(np.array([]), np.array([0.0]))
+
+
+def test_comparison_table_compares_the_reference_with_each_other_group(compare):
+    runs = pd.DataFrame(
+        {
+            "experiment": ["e"] * 7 + ["other"],
+            "group": ["lsac"] * 3 + ["sac"] * 3 + ["ssac", "lsac"],
+            "final_violations": [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 4.0, 99.0],
+        }
+    )
+    table = compare.comparison_table(runs, "e", "lsac", ["final_violations"])
+    assert table["other"].tolist() == ["sac", "ssac"]
+    assert table["difference"].tolist() == [-1.0, -4.0], "reference minus other; the other experiment's run is not used"
+    assert table["p_value"].tolist() == pytest.approx([0.1, 0.25]), "one run of ssac: 1 of the 4 splits as extreme"
+    assert "| final_violations | lsac (3): 0 | sac (3): 1 | -1 | 0.100 |" in compare.markdown_comparison(table)
+    with pytest.raises(SystemExit, match="no group 'lcpo' in 'e'; groups: lsac, sac, ssac"):
+        compare.comparison_table(runs, "e", "lcpo", ["final_violations"])
+    with pytest.raises(SystemExit, match="no runs of 'nope'"):
+        compare.comparison_table(runs, "nope", "lsac", ["final_violations"])
+    with pytest.raises(SystemExit, match="no column final_return"):
+        compare.comparison_table(runs, "e", "lsac", ["final_return"])
