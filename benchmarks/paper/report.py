@@ -583,15 +583,15 @@ def recovery_figure(members: list[dict[str, Any]], env_id: str, protocol: str, o
     :param out_results: Folder of the tables.
     :param out_figures: Folder of the figures.
     """
-    suffix = "" if protocol == "impulse" else "_start_outside"
+    name = RECOVERY_PROTOCOLS[protocol]  # the CSV's, its folder's and the figure's name
     # The folder holds the figure's CSVs only: those of runs that are not among ``members`` go.
-    shutil.rmtree(os.path.join(out_results, f"recovery{suffix}", env_id), ignore_errors=True)
+    shutil.rmtree(os.path.join(out_results, name, env_id), ignore_errors=True)
     csvs: dict[str, list[str]] = {}
     for result in members:
-        path = os.path.join(result["dir"], f"recovery{suffix}.csv")
+        path = os.path.join(result["dir"], f"{name}.csv")
         if os.path.exists(path):
             job = result["job"]
-            target = os.path.join(out_results, f"recovery{suffix}", env_id, job["group"], f"seed{job['seed']}.csv")
+            target = os.path.join(out_results, name, env_id, job["group"], f"seed{job['seed']}.csv")
             os.makedirs(os.path.dirname(target), exist_ok=True)
             shutil.copy(path, target)
             shutil.copy(path + ".json", target + ".json")
@@ -605,7 +605,7 @@ def recovery_figure(members: list[dict[str, Any]], env_id: str, protocol: str, o
     else:
         title = f"{env_id}: recovery from a start outside the safe set"
         xlabel = "start position x (m)" if "CartPole" in env_id else "start |x| (m)"
-    output = os.path.join(out_figures, f"recovery{suffix}_{env_id}.png")
+    output = os.path.join(out_figures, f"{name}_{env_id}.png")
     plot(["recovery", *files, "--xlabel", xlabel, "--title", title, "-o", output])
 
 
@@ -733,7 +733,7 @@ def main() -> None:
             output = os.path.join(out_figures, f"{experiment}.png")
             plot(["learning", "-f", tree, "-e", env_id, "--source", "monitor", "-w", window, "-o", output])
             if experiment.startswith("offpolicy_"):
-                for protocol in ("impulse", "start_outside"):
+                for protocol in RECOVERY_PROTOCOLS:
                     recovery_figure(members, env_id, protocol, out_results, out_figures)
 
 
