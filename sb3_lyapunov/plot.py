@@ -27,6 +27,7 @@ import argparse
 import os
 import re
 import sys
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -284,6 +285,10 @@ def plot_learning_curves(
     return _save(fig, output)
 
 
+RECOVERY_TITLE_WIDTH = 45
+"""Characters per line of :func:`plot_recovery`'s title (what its panel holds at the default font)."""
+
+
 def recovery_bands(paths: Sequence[str], labels: Sequence[str] | None = None) -> dict[str, Band]:
     """
     Recovery rate against magnitude, mean and 1-SD band over the files of each label.
@@ -335,7 +340,8 @@ def plot_recovery(bands: dict[str, Band], output: str, title: str | None = None,
     ax.grid(alpha=0.3)
     ax.legend()
     if title:
-        ax.set_title(title)
+        # Wrapped to the 5-inch panel: a longer line would run past the figure's edge and be cut off.
+        ax.set_title(textwrap.fill(title, RECOVERY_TITLE_WIDTH))
     return _save(fig, output)
 
 

@@ -55,20 +55,36 @@ def test_fill_doc_replaces_filled_and_empty_markers_and_keeps_the_text(report, t
     assert page.read_text() == text, "refilling is idempotent"
 
 
-def test_with_earlier_rows_keeps_only_runs_missing_now(report, tmp_path):
+def test_with_earlier_rows_keeps_only_runs_missing_now_in_the_earlier_order(report, tmp_path):
     earlier = tmp_path / "runs.csv"
     rows = {"experiment": ["a", "a", "a", "b"], "group": ["g", "g", "h", "g"], "seed": [0, 2, 0, 0], "x": [1, 2, 3, 4]}
     pd.DataFrame(rows).to_csv(earlier, index=False)
-    now = pd.DataFrame({"experiment": ["a", "a"], "group": ["g", "g"], "seed": [0, 1], "x": [10, 11]})
+    now = pd.DataFrame({"experiment": ["a", "a"], "group": ["g", "g"], "seed": [1, 0], "x": [11, 10]})
     merged = report.with_earlier_rows(now, str(earlier))
-    # a/g/0 is replaced; a/g/2 and a/h/0 (other runs of an experiment that has runs now) and b/g/0 are kept.
+    # a/g/0 is replaced where it was; a/g/2 and a/h/0 (other runs of an experiment that has runs now) and b/g/0 are
+    # kept in their places; the new run a/g/1 comes last.
     assert merged.to_dict("list") == {
-        "experiment": ["a", "a", "a", "a", "b"],
-        "group": ["g", "g", "g", "h", "g"],
-        "seed": [0, 1, 2, 0, 0],
-        "x": [10, 11, 2, 3, 4],
+        "experiment": ["a", "a", "a", "b", "a"],
+        "group": ["g", "g", "h", "g", "g"],
+        "seed": [0, 2, 0, 0, 1],
+        "x": [10, 2, 3, 4, 11],
     }
     assert report.with_earlier_rows(now, str(tmp_path / "missing.csv")) is now
+
+
+def test_with_earlier_rows_replaces_a_run_of_several_rows_by_all_its_new_rows(report, tmp_path):
+    # Recovery rates: one row per run, protocol and magnitude, so a run may come back with more or fewer rows.
+    earlier = tmp_path / "recovery_runs.csv"
+    rows = {"experiment": "a", "group": ["g", "g", "h"], "seed": 0, "magnitude": [10, 20, 10], "rate": [0.1, 0.2, 0.3]}
+    pd.DataFrame(rows).to_csv(earlier, index=False)
+    now = pd.DataFrame({"experiment": "a", "group": "g", "seed": 0, "magnitude": [10, 20, 30], "rate": [0.5, 0.6, 0.7]})
+    merged = report.with_earlier_rows(now, str(earlier))
+    assert merged[["group", "magnitude", "rate"]].to_dict("list") == {
+        "group": ["g", "g", "g", "h"],
+        "magnitude": [10, 20, 30, 10],
+        "rate": [0.5, 0.6, 0.7, 0.3],
+    }
+    assert report.with_earlier_rows(now.iloc[:0], str(earlier)).equals(pd.read_csv(earlier))
 
 
 def test_markdown_summary_names_the_budget_of_each_row_when_they_differ(report):

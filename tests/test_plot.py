@@ -174,3 +174,19 @@ def test_the_figure_says_how_runs_were_cut_and_smoothed(monkeypatch):
     monkeypatch.setattr(plot, "plot_learning_curves", lambda bands, output, title, note: notes.append(note) or output)
     assert main(["learning", "-f", LOGS, "-e", "CartPoleSafe-v0", "-w", "2"]) == 0
     assert notes and "moving average over 2 episodes" in notes[0]
+
+
+def test_a_long_recovery_title_stays_inside_the_figure(monkeypatch, tmp_path):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figures = []
+    monkeypatch.setattr(plot, "_save", lambda fig, output: figures.append(fig) or output)
+    bands = recovery_bands(sorted(glob.glob(os.path.join(RECOVERY, "*", "*.csv"))))
+    title = "PointCircle-v0: recovery from a start outside the safe set, seeds 0-4"
+    plot.plot_recovery(bands, str(tmp_path / "r.png"), title)
+    (fig,) = figures
+    FigureCanvasAgg(fig).draw()
+    (ax,) = fig.axes
+    extent = ax.title.get_window_extent()
+    assert extent.x0 >= 0 and extent.x1 <= fig.bbox.x1 and extent.y1 <= fig.bbox.y1
+    assert ax.title.get_text().replace("\n", " ") == title

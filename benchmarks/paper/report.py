@@ -520,16 +520,25 @@ def with_earlier_rows(table: pd.DataFrame, path: str) -> pd.DataFrame:
     """
     :param table: A table of this report (per run, per certificate or per recovery rate), with the :data:`RUN_KEY` columns.
     :param path: The same table written by an earlier report.
-    :return: ``table`` followed by the earlier rows of the runs ``table`` does not have (runs whose folders are gone,
-        also of an experiment that has other runs here).
+    :return: The earlier table in its own order, with the rows of each run that ``table`` has replaced in place by
+        ``table``'s rows of that run, and ``table``'s runs that are new appended at the end (so a report from an
+        archive changes the rows it rebuilds, not the order of the file). The earlier rows of the runs ``table`` does
+        not have (runs whose folders are gone, also of an experiment that has other runs here) are kept.
     """
     if not os.path.exists(path):
         return table
     earlier = pd.read_csv(path)
-    if len(table):
-        now = pd.MultiIndex.from_frame(table[RUN_KEY])
-        earlier = earlier[~pd.MultiIndex.from_frame(earlier[RUN_KEY]).isin(now)]
-    return pd.concat([table, earlier], ignore_index=True)
+    if not len(table):
+        return earlier
+    now = pd.MultiIndex.from_frame(table[RUN_KEY])
+    before = pd.MultiIndex.from_frame(earlier[RUN_KEY])
+    first_row = {key: position for position, key in reversed(list(enumerate(before)))}
+    kept = earlier[~before.isin(now)]
+    slots = [first_row[key] for key in pd.MultiIndex.from_frame(kept[RUN_KEY])]
+    slots += [first_row.get(key, len(earlier) + position) for position, key in enumerate(now)]
+    merged = pd.concat([kept, table], ignore_index=True)
+    order = np.argsort(np.asarray(slots), kind="stable")
+    return merged.iloc[order].reset_index(drop=True)
 
 
 def plot(args: list[str]) -> None:
