@@ -59,3 +59,29 @@ def test_comparison_table_compares_the_reference_with_each_other_group(compare):
         compare.comparison_table(runs, "nope", "lsac", ["final_violations"])
     with pytest.raises(SystemExit, match="no column final_return"):
         compare.comparison_table(runs, "e", "lsac", ["final_return"])
+
+
+def test_recovery_per_run_gives_one_column_per_magnitude_of_the_experiments_protocol(compare):
+    rows = [
+        # experiment, group, seed, protocol, magnitude, rate
+        ("e", "lsac", 0, "start_outside", 10.0, 0.9),
+        ("e", "lsac", 0, "start_outside", 5.0, 1.0),
+        ("e", "lsac", 1, "start_outside", 10.0, 0.7),
+        ("e", "lsac", 1, "start_outside", 5.0, 0.8),
+        ("e", "sac", 0, "start_outside", 10.0, 0.1),
+        ("e", "sac", 0, "start_outside", 5.0, 0.2),
+        ("e", "lsac", 0, "impulse", 2.0, 0.5),
+        ("other", "lsac", 0, "start_outside", 3.5, 0.0),
+    ]
+    recovery = pd.DataFrame(rows, columns=["experiment", "group", "seed", "protocol", "magnitude", "recovery_rate"])
+    wide = compare.recovery_per_run(recovery, "e", "start_outside")
+    # The other experiment's magnitude (3.5) and the other protocol are not columns; magnitudes in increasing order.
+    assert wide.columns.tolist() == ["experiment", "group", "seed", "recovery@5", "recovery@10"]
+    assert wide.to_dict("list")["recovery@10"] == [0.9, 0.7, 0.1]
+    table = compare.comparison_table(wide, "e", "lsac", ["recovery@5", "recovery@10"])
+    assert table["difference"].tolist() == pytest.approx([0.7, 0.7])
+    # 2 runs against 1: at 5, the splits {1.0, 0.8 | 0.2}, {1.0, 0.2 | 0.8}, {0.8, 0.2 | 1.0} differ by 0.7, 0.2, 0.5,
+    # so only the observed one is as extreme (the same at 10).
+    assert table["p_value"].tolist() == pytest.approx([1 / 3, 1 / 3])
+    with pytest.raises(SystemExit, match="no recovery rates of 'e' with protocol 'kick'; there are: e impulse, e"):
+        compare.recovery_per_run(recovery, "e", "kick")

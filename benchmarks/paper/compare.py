@@ -12,6 +12,11 @@ the pooled runs into groups of the same sizes whose difference of means is at le
 the observed one. With 5 seeds against 5 there are 252 splits, so no p-value is below 2/252 = 0.008, and a p-value
 above 0.05 says the seeds do not separate the two learners on that metric. Runs are compared unpaired: a seed
 gives different learners different random streams.
+
+With ``--recovery PROTOCOL`` (``impulse`` or ``start_outside``) the metrics are the recovery rates of each run at
+each magnitude of that protocol, from ``docs/results/recovery_runs.csv`` (``report.py``), one per policy::
+
+    python /work/main/benchmarks/paper/compare.py --experiment offpolicy_PointCircle-v0 --recovery start_outside
 """
 
 from __future__ import annotations
@@ -103,6 +108,29 @@ def comparison_table(runs: pd.DataFrame, experiment: str, reference: str, metric
     return pd.DataFrame(rows)
 
 
+def recovery_per_run(recovery: pd.DataFrame, experiment: str, protocol: str) -> pd.DataFrame:
+    """
+    :param recovery: The per-run recovery table (``recovery_runs.csv``: one row per run, protocol and magnitude).
+    :param experiment: The experiment whose runs are kept.
+    :param protocol: ``"impulse"`` or ``"start_outside"``.
+    :return: One row per run (experiment, group, seed) of the experiment and one column ``recovery@<magnitude>`` per
+        magnitude of the protocol, in increasing order, holding the run's recovery rate: a per-run table for
+        :func:`comparison_table`.
+    :raises SystemExit: If the table has no row of that experiment and protocol.
+    """
+    block = recovery[(recovery["experiment"] == experiment) & (recovery["protocol"] == protocol)]
+    if block.empty:
+        pairs = sorted(set(zip(recovery["experiment"], recovery["protocol"], strict=True)))
+        raise SystemExit(
+            f"no recovery rates of {experiment!r} with protocol {protocol!r}; there are: "
+            + ", ".join(f"{name} {kind}" for name, kind in pairs)
+        )
+    wide = block.pivot_table(index=["experiment", "group", "seed"], columns="magnitude", values="recovery_rate", sort=False)
+    wide = wide[sorted(wide.columns)]
+    wide.columns = [f"recovery@{magnitude:g}" for magnitude in wide.columns]
+    return wide.reset_index()
+
+
 def markdown_comparison(table: pd.DataFrame) -> str:
     """
     :param table: A :func:`comparison_table`.
@@ -126,9 +154,21 @@ def main() -> None:
     parser.add_argument("--runs-csv", default=os.path.normpath(default_csv), help="the per-run table")
     parser.add_argument("--experiment", required=True, help="e.g. offpolicy_CartPoleSafe-v0")
     parser.add_argument("--reference", default="lsac", help="the group compared with each of the others")
-    parser.add_argument("--metrics", nargs="+", default=METRICS, help="per-run columns of the table")
+    parser.add_argument("--metrics", nargs="+", help=f"per-run columns of the table (default: {' '.join(METRICS)})")
+    parser.add_argument(
+        "--recovery",
+        choices=["impulse", "start_outside"],
+        help="compare the recovery rates of this protocol at each magnitude instead (from --recovery-csv)",
+    )
+    parser.add_argument("--recovery-csv", help="the per-run recovery table (default: recovery_runs.csv beside --runs-csv)")
     args = parser.parse_args()
-    table = comparison_table(pd.read_csv(args.runs_csv), args.experiment, args.reference, args.metrics)
+    if args.recovery:
+        path = args.recovery_csv or os.path.join(os.path.dirname(args.runs_csv), "recovery_runs.csv")
+        runs = recovery_per_run(pd.read_csv(path), args.experiment, args.recovery)
+        metrics = args.metrics or [column for column in runs.columns if column.startswith("recovery@")]
+    else:
+        runs, metrics = pd.read_csv(args.runs_csv), args.metrics or METRICS
+    table = comparison_table(runs, args.experiment, args.reference, metrics)
     print(f"**{args.experiment}**: {args.reference} against each other learner\n")
     print(markdown_comparison(table), end="")
 
