@@ -404,6 +404,39 @@ def off_policy_final(
     ]
 
 
+#: The tuned SSAC with its multiplier held at LSAC's bound, 80 (a learning rate of 1e-12 moves log(lambda) by about
+#: 5e-8 in 50 000 steps): the control that tells whether LSAC's lead over the tuned SSAC on Point-Circle comes from
+#: the Lyapunov critic's penalty or only from its size (LSAC's lambda sits at 80 from about 17 000 steps on).
+SSAC_FIXED_LAMBDA: tuple[tuple[str, str], ...] = (*SSAC_TUNED, ("lambda_init", "80.0"), ("lambda_learning_rate", "1e-12"))
+
+
+def fixed_lambda_ssac(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+    """
+    Investigation (``investigate-ssac-fixed-lambda-<task>``): :data:`SSAC_FIXED_LAMBDA` trained and evaluated as the
+    final comparison's learners (:func:`off_policy_final`: its budget, training starts and recovery protocol), so its
+    rows stand beside ``offpolicy_<env>``'s.
+
+    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
+    :param seeds: Seeds.
+    :return: The jobs.
+    """
+    return [
+        Job(
+            "investigate_ssac_fixed_lambda",
+            "ssac_lambda=80",
+            "ssac",
+            env_id,
+            seed,
+            steps or DECIDE_STEPS[env_id],
+            train_env_kwargs=FINAL_TRAIN_ENV_KWARGS.get(env_id, ()),
+            hyperparams=SSAC_FIXED_LAMBDA,
+            recovery=env_id in RECOVERY_MAGNITUDES,
+        )
+        for seed in seeds
+    ]
+
+
 #: The authors' update schedule (50 gradient steps every 100 environment steps: half the gradient steps, so about half
 #: the cost of a run), screened for all three off-policy learners (``screen-schedule-<task>``) against their rows at
 #: one step per step (``offpolicy_<env>`` and ``investigate_lyapunov_output`` at the same budgets and seeds) before

@@ -53,6 +53,7 @@ from experiments import (
     START_OUTSIDE_MAGNITUDES,
     Job,
     ablation_safe_x,
+    fixed_lambda_ssac,
     lambda_learning_rate,
     lambda_linear,
     longer_budget,
@@ -89,6 +90,7 @@ EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
 EXPERIMENTS += ["offpolicy-cartpole-final", "offpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle", "screen-schedule-cartpole", "screen-schedule-pointcircle"]
+EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -126,6 +128,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("offpolicy-") and name.endswith("-final"):
         final_env = ENVS[name.removeprefix("offpolicy-").removesuffix("-final")]
         return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
+    if name.startswith("investigate-ssac-fixed-lambda-"):
+        return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
     if name.startswith("decide-lsac-"):
         env_id = ENVS[name.removeprefix("decide-lsac-")]
         return screen("lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS, DECIDE_LSAC_GROUPS, "decide")
