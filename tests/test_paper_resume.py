@@ -333,3 +333,16 @@ def test_train_env_kwargs_reach_the_training_run_only(run_py, tmp_path):
     assert run_py.trained_twin(Job("final", "lsac", "lsac", "PointCircle-v0", 0, 100), folders) == str(twin)
     starts = Job("final", "lsac", "lsac", "PointCircle-v0", 0, 100, train_env_kwargs=(("reset_x_range", 2.4),))
     assert run_py.trained_twin(starts, folders) is None
+
+
+def test_fixed_lambda_ssac_is_the_final_comparisons_ssac_with_its_multiplier_held_at_80(run_py):
+    final = {j.group: j for j in run_py.build_jobs("offpolicy-pointcircle-final", None, (0, 1), False)}
+    jobs = run_py.build_jobs("investigate-ssac-fixed-lambda-pointcircle", None, None, False)
+    assert [j.seed for j in jobs] == [0, 1, 2] and {j.group for j in jobs} == {"ssac_lambda=80"}
+    job = jobs[0]
+    ssac = final["ssac"]
+    # Trained and evaluated as the final comparison's SSAC, with only the multiplier's two settings added.
+    same = ("algo", "env_id", "steps", "env_kwargs", "train_env_kwargs", "recovery")
+    assert {k: job.to_dict()[k] for k in same} == {k: ssac.to_dict()[k] for k in same}
+    assert job.hyperparams == (*ssac.hyperparams, ("lambda_init", "80.0"), ("lambda_learning_rate", "1e-12"))
+    assert job.experiment == "investigate_ssac_fixed_lambda" and not job.certificate

@@ -186,3 +186,17 @@ def test_short_learn_on_cartpole_safe():
 def test_exported_at_package_level():
     assert sb3_lyapunov.SSAC is SSAC
     assert "SSAC" in sb3_lyapunov.__all__
+
+
+@pytest.mark.parametrize("cost_limit", [0.0, 1e6])
+def test_a_multiplier_started_at_its_bound_with_a_tiny_learning_rate_stays_there(cost_limit):
+    # benchmarks/paper's fixed-penalty control (investigate-ssac-fixed-lambda-*): lambda_init = lambda_max = 80 and a
+    # learning rate of 1e-12 hold lambda at 80 whether the constraint is broken (cost_limit 0: clamped at the bound)
+    # or satisfied (cost_limit 1e6: it would fall, by a factor exp(-1e-12) per step).
+    model = small_ssac(cost_limit=cost_limit, lambda_init=80.0, lambda_learning_rate=1e-12)
+    model.set_logger(configure(None, []))
+    fill(model)
+    constant_critic(model.cost_critic, 0.3)
+    model.train(gradient_steps=20, batch_size=32)
+    assert model.lagrange.value.item() == pytest.approx(80.0, rel=1e-9)
+    assert model.logger.name_to_value["train/lambda"] == pytest.approx(80.0, rel=1e-9)
