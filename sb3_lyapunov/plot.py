@@ -285,10 +285,6 @@ def plot_learning_curves(
     return _save(fig, output)
 
 
-RECOVERY_TITLE_WIDTH = 45
-"""Characters per line of :func:`plot_recovery`'s title (what its panel holds at the default font)."""
-
-
 def recovery_bands(paths: Sequence[str], labels: Sequence[str] | None = None) -> dict[str, Band]:
     """
     Recovery rate against magnitude, mean and 1-SD band over the files of each label.
@@ -316,6 +312,10 @@ def recovery_bands(paths: Sequence[str], labels: Sequence[str] | None = None) ->
             len(frames),
         )
     return bands
+
+
+RECOVERY_TITLE_WIDTH = 45
+"""Characters per line of :func:`plot_recovery`'s title (what its panel holds at the default font)."""
 
 
 def plot_recovery(bands: dict[str, Band], output: str, title: str | None = None, xlabel: str = "Impulse magnitude") -> str:

@@ -422,18 +422,14 @@ def fixed_lambda_ssac(env_id: str, steps: int | None = None, seeds: tuple[int, .
     :return: The jobs.
     """
     return [
-        Job(
-            "investigate_ssac_fixed_lambda",
-            "ssac_lambda=80",
-            "ssac",
-            env_id,
-            seed,
-            steps or DECIDE_STEPS[env_id],
-            train_env_kwargs=FINAL_TRAIN_ENV_KWARGS.get(env_id, ()),
+        dataclasses.replace(
+            job,
+            experiment="investigate_ssac_fixed_lambda",
+            group="ssac_lambda=80",
             hyperparams=SSAC_FIXED_LAMBDA,
-            recovery=env_id in RECOVERY_MAGNITUDES,
         )
-        for seed in seeds
+        for job in off_policy_final(env_id, steps, seeds)
+        if job.group == "ssac"
     ]
 
 
