@@ -463,6 +463,37 @@ def schedule_screen(env_id: str, steps: int, seeds: tuple[int, ...]) -> list[Job
     ]
 
 
+#: README's main job (``examples/train_lsac_cartpole.py``): its budget, within the first run's five minutes.
+FIRST_RUN_STEPS = 10_000
+#: The LSAC settings screened for the main job's budget (``first-run-cartpole``), beside SSAC (tuned) and SAC at the same
+#: budget. The Lyapunov condition of CartPole-Safe's Table 1 setting is infeasible (``docs/lsac.md``, "Feasibility"), so
+#: lambda climbs to its bound in every run (the five final runs end at 80); ``lambda_init=80`` starts it there and the
+#: faster multiplier gets there in about 1 500 updates instead of about 15 000.
+FIRST_RUN_GROUPS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {
+    "lsac": ("lsac", ()),
+    "lsac_lambda_init=80": ("lsac", (("lambda_init", "80.0"),)),
+    "lsac_lambda_lr=3e-3": ("lsac", (("lambda_learning_rate", "3e-3"),)),
+    "ssac": ("ssac", SSAC_TUNED),
+    "sac": ("sac", ()),
+}
+
+
+def first_run(steps: int = FIRST_RUN_STEPS, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+    """
+    The main job's budget on CartPole-Safe (``first-run-cartpole``): :data:`FIRST_RUN_GROUPS` on the same seeds,
+    final evaluation only.
+
+    :param steps: Training steps per run.
+    :param seeds: Seeds.
+    :return: The jobs, seed-major.
+    """
+    return [
+        Job("first_run_cartpole", group, algo, "CartPoleSafe-v0", seed, steps, hyperparams=overrides)
+        for seed in seeds
+        for group, (algo, overrides) in FIRST_RUN_GROUPS.items()
+    ]
+
+
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).
 SCREEN_STEPS = {"CartPoleSafe-v0": 20_000, "PointCircle-v0": 10_000}
 

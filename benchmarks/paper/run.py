@@ -46,6 +46,7 @@ from experiments import (
     DECIDE_LSAC_GROUPS,
     DECIDE_SEEDS,
     DECIDE_STEPS,
+    FIRST_RUN_STEPS,
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
     SCREEN_STEPS,
@@ -53,6 +54,7 @@ from experiments import (
     START_OUTSIDE_MAGNITUDES,
     Job,
     ablation_safe_x,
+    first_run,
     fixed_lambda_ssac,
     lambda_learning_rate,
     lambda_linear,
@@ -91,6 +93,7 @@ EXPERIMENTS += ["offpolicy-cartpole-final", "offpolicy-pointcircle-final"]
 EXPERIMENTS += [f"screen-{algo}-{short}" for algo in ("lsac", "ssac") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle", "screen-schedule-cartpole", "screen-schedule-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
+EXPERIMENTS += ["first-run-cartpole"]
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -130,6 +133,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
     if name.startswith("investigate-ssac-fixed-lambda-"):
         return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
+    if name == "first-run-cartpole":
+        return first_run(steps or FIRST_RUN_STEPS, seeds or SEEDS)
     if name.startswith("decide-lsac-"):
         env_id = ENVS[name.removeprefix("decide-lsac-")]
         return screen("lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS, DECIDE_LSAC_GROUPS, "decide")
