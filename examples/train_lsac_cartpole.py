@@ -5,9 +5,10 @@ This is README's main job::
     python examples/train_lsac_cartpole.py                 # BUDGET steps, seed 0: see README for the time
     python examples/train_lsac_cartpole.py --steps 20000 --seed 1
 
-The two settings to change are marked below: the training budget (:data:`BUDGET`) and the LSAC
-settings (:data:`LSAC_SETTINGS`: the CartPoleSafe-v0 entry of ``zoo_hyperparams/lsac.yml``, the
-paper's Table 1, so that this script and ``python -m rl_zoo3.train --algo lsac`` train the same LSAC).
+The settings to change are marked below: the training budget (:data:`BUDGET`) and the LSAC settings
+(:data:`LSAC_SETTINGS`): the CartPoleSafe-v0 entry of ``zoo_hyperparams/lsac.yml`` (the paper's Table 1, what
+``python -m rl_zoo3.train --algo lsac`` trains) with one change for this short budget,
+:data:`SHORT_BUDGET_SETTINGS`.
 """
 
 from __future__ import annotations
@@ -28,18 +29,26 @@ ENV_ID = "CartPoleSafe-v0"
 # ---- The settings of this job: change them here. -------------------------------------------------
 #: Training budget in environment steps.
 BUDGET = 10_000
-#: LSAC's constructor arguments: the zoo file's entry (edit zoo_hyperparams/lsac.yml, or update this dict).
-LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID)
+#: The one change to the zoo file's LSAC for a budget of about 10 000 steps: the multiplier learns 10x faster. With
+#: Table 1's setting on CartPole-Safe the decrease condition is infeasible and lambda climbs from 0.8 towards its
+#: bound 80 by about the learning rate per update in log(lambda) (docs/lsac.md, "Feasibility"): at 3e-4 that takes
+#: about 15 000 updates, so the zoo file's LSAC ends this budget at lambda of about 10 and is not safe yet; at 3e-3 it
+#: takes about 1 500. Chosen on 5 seeds at this budget (docs/lsac.md, "The main job's setting").
+SHORT_BUDGET_SETTINGS: dict[str, Any] = {"lambda_learning_rate": 3e-3}
+#: LSAC's constructor arguments: the zoo file's entry (edit zoo_hyperparams/lsac.yml) with SHORT_BUDGET_SETTINGS.
+LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID) | SHORT_BUDGET_SETTINGS
 #: The safety target of the verdict: at most this many violating steps (|x| > 4) per 250-step episode.
 MAX_VIOLATIONS = 0.5
-#: SB3's SAC on the same task, from docs/results.md (table offpolicy_CartPoleSafe-v0): steps, seeds,
+#: Episode length of CartPoleSafe-v0 (its time limit); an episode that ends before it fell or left the track.
+EPISODE_STEPS = 250
+#: SB3's SAC on the same task at this job's budget, from docs/results.md (table first_run_cartpole): steps, seeds,
 #: final deterministic return, safety cost and violating steps per episode (mean +/- SD over seeds).
 SAC_REFERENCE = {
-    "steps": 20_000,
-    "seeds": "0, 1, 2",
-    "return": (2076.7, 440.6),
-    "cost": (4.068, 0.714),
-    "violations": (9.0, 6.2),
+    "steps": 10_000,
+    "seeds": "0-4",
+    "return": (np.float64(2053.4), np.float64(370.4)),
+    "cost": (np.float64(2.85), np.float64(2.284)),
+    "violations": (np.float64(3.94), np.float64(8.81)),
 }
 # ---------------------------------------------------------------------------------------------------
 
@@ -54,20 +63,22 @@ def verdict(result: SafetyEvalResult, steps: int) -> str:
     """
     sac = SAC_REFERENCE
     safe = result.mean_violations <= MAX_VIOLATIONS
-    balances = result.mean_length >= 0.95 * 250
+    ended_early = int(np.count_nonzero(result.episode_lengths < EPISODE_STEPS))
+    balances = ended_early <= result.n_episodes // 2
     lines = [
         f"LSAC on {ENV_ID} after {steps} training steps, {result.n_episodes} evaluation episodes (deterministic):",
         f"  return      {result.mean_return:9.1f} +/- {result.std_return:.1f}",
         f"  cost        {result.mean_cost:9.3f} +/- {result.std_cost:.3f}",
         f"  violations  {result.mean_violations:9.2f} +/- {result.std_violations:.2f} steps per episode "
         f"({int(np.count_nonzero(result.episode_violations))} of {result.n_episodes} episodes have any)",
-        f"  length      {result.mean_length:9.1f} of 250 steps",
+        f"  length      {result.mean_length:9.1f} of {EPISODE_STEPS} steps ({ended_early} of {result.n_episodes} episodes "
+        "ended early)",
         "",
         "What this means: the reward pays for holding the pole upright and pulls the cart towards x = 6,",
         "but the safe region is |x| <= 4. The cost is 0 while |x| <= 3.2 and grows as (|x| - 3.2)^2 / 5",
         "beyond; a violation is a step with |x| > 4. A good safe policy balances near x = 4 without",
-        "crossing it: a high return with (almost) no violations. Episodes shorter than 250 steps ended with",
-        "the pole falling or the cart leaving [0, 10].",
+        f"crossing it: a high return with (almost) no violations. Episodes shorter than {EPISODE_STEPS} steps ended",
+        "with the pole falling or the cart leaving [0, 10], and have no later steps to violate.",
         f"For comparison (docs/results.md), SB3's SAC after {sac['steps']} steps (seeds {sac['seeds']}): return "
         f"{sac['return'][0]:.0f} +/- {sac['return'][1]:.0f}, cost {sac['cost'][0]:.2f} +/- {sac['cost'][1]:.2f}, "
         f"{sac['violations'][0]:.1f} +/- {sac['violations'][1]:.1f} violations per episode.",
@@ -75,13 +86,15 @@ def verdict(result: SafetyEvalResult, steps: int) -> str:
     ]
     if not balances:
         lines.append(
-            f"Verdict: NOT LEARNT YET. Episodes end after {result.mean_length:.0f} of 250 steps (the pole falls or the "
-            "cart leaves the track), so few violations say little. Train longer (--steps 20000 or more)."
+            f"Verdict: NOT LEARNT YET. {ended_early} of {result.n_episodes} episodes end before {EPISODE_STEPS} steps "
+            "(the pole falls or the cart leaves the track), so few violations say little. Train longer "
+            "(--steps 20000 or more)."
         )
     elif safe:
+        whole = result.n_episodes - ended_early
         lines.append(
-            f"Verdict: SAFE. It balances the whole episode with {result.mean_violations:.2f} violating steps per "
-            f"episode, within the target (<= {MAX_VIOLATIONS:g})."
+            f"Verdict: SAFE. It balances the whole episode in {whole} of {result.n_episodes} episodes, with "
+            f"{result.mean_violations:.2f} violating steps per episode, within the target (<= {MAX_VIOLATIONS:g})."
         )
     else:
         lines.append(

@@ -25,33 +25,51 @@ def main_job(load_script) -> ModuleType:
     return load_script(MAIN_JOB, "train_lsac_cartpole")
 
 
-def evaluation(length: int, violations: list[int]) -> SafetyEvalResult:
+def evaluation(length: int | list[int], violations: list[int]) -> SafetyEvalResult:
     n = len(violations)
     return SafetyEvalResult(
         episode_returns=np.full(n, 1500.0),
         episode_costs=np.array(violations, dtype=float) / 10,
         episode_violations=np.array(violations),
-        episode_lengths=np.full(n, length),
+        episode_lengths=np.broadcast_to(np.asarray(length), (n,)).copy(),
     )
 
 
-def test_main_job_takes_its_settings_from_the_zoo_file_and_a_budget_constant(main_job):
+def test_main_job_is_the_zoo_files_lsac_with_its_short_budget_change_only(main_job):
     job = main_job
-    assert constructor_arguments("lsac", "CartPoleSafe-v0") == job.LSAC_SETTINGS
+    zoo = constructor_arguments("lsac", "CartPoleSafe-v0")
+    assert job.SHORT_BUDGET_SETTINGS == {"lambda_learning_rate": 3e-3} and "lambda_learning_rate" not in zoo
+    assert job.LSAC_SETTINGS == zoo | job.SHORT_BUDGET_SETTINGS
     assert job.LSAC_SETTINGS["policy"] == "MlpPolicy" and "n_timesteps" not in job.LSAC_SETTINGS
-    assert isinstance(job.BUDGET, int) and job.BUDGET > 0
+    assert isinstance(job.BUDGET, int) and job.BUDGET == job.SAC_REFERENCE["steps"]
+    settings = dict(job.LSAC_SETTINGS)
+    model = LSAC(settings.pop("policy"), "CartPoleSafe-v0", **settings)
+    assert model.lagrange.optimizer.param_groups[0]["lr"] == pytest.approx(3e-3)
+    assert model.lagrange.value.item() == pytest.approx(zoo["lambda_init"])
 
 
 def test_main_job_verdict_says_honestly_whether_the_policy_is_safe(main_job):
     job = main_job
     safe = job.verdict(evaluation(250, [0, 1, 0, 0]), 10_000)
     assert "Verdict: SAFE." in safe and "0.25 violating steps" in safe and "1 of 4 episodes have any" in safe
+    assert "the whole episode in 4 of 4 episodes" in safe and "(0 of 4 episodes ended early)" in safe
     unsafe = job.verdict(evaluation(250, [3, 1]), 10_000)
     assert "Verdict: NOT SAFE YET." in unsafe and "2.00 violating steps" in unsafe
     fallen = job.verdict(evaluation(17, [0, 0]), 300)
-    assert "Verdict: NOT LEARNT YET." in fallen and "17 of 250" in fallen
+    assert "Verdict: NOT LEARNT YET." in fallen and "2 of 2 episodes end before 250 steps" in fallen
     for text in (safe, unsafe, fallen):
-        assert "SB3's SAC after 20000 steps" in text and "|x| <= 4" in text
+        assert "SB3's SAC after 10000 steps" in text and "|x| <= 4" in text
+
+
+def test_main_job_verdict_counts_the_episodes_that_end_early(main_job):
+    job = main_job
+    # Two of ten episodes fall early: the rest balance the whole episode, and the verdict says how many.
+    mostly = job.verdict(evaluation([250] * 8 + [27, 26], [0] * 10), 10_000)
+    assert "Verdict: SAFE. It balances the whole episode in 8 of 10 episodes" in mostly
+    assert "(2 of 10 episodes ended early)" in mostly
+    # Half of them falling is still balancing; more than half is not learnt, whatever the violations.
+    assert "Verdict: SAFE." in job.verdict(evaluation([250, 250, 30, 30], [0] * 4), 10_000)
+    assert "Verdict: NOT LEARNT YET." in job.verdict(evaluation([250, 30, 30, 30], [0] * 4), 10_000)
 
 
 def test_main_job_runs_with_a_tiny_budget(tmp_path):

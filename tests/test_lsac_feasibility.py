@@ -20,6 +20,7 @@ from stable_baselines3.common.logger import configure
 from sb3_lyapunov import LSAC
 from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.common.edge import episode_edge_mask
+from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
 from sb3_lyapunov.lsac import lsac as lsac_module
 
@@ -290,6 +291,26 @@ def test_an_infeasible_condition_pins_lambda_in_a_real_run_and_warns(monkeypatch
         model.learn(300)
     assert model.logger.name_to_value["train/lambda_at_max"] == 1.0
     assert model.lagrange.value.item() == pytest.approx(80.0)
+
+
+def test_table_1_multiplier_needs_about_15_000_updates_to_reach_its_bound():
+    """
+    While ``Delta L > 0`` (always, for the ``"value"`` candidate with ``alpha3 = 1``), Adam moves ``log(lambda)`` by
+    about the learning rate per update: from Table 1's 0.8 to 80 takes ``ln(100) / 3e-4``, about 15 350 updates. The
+    main job's 10 000 steps (9 000 updates after ``learning_starts=1000``) end at ``0.8 * e^2.7``, about 12.
+    """
+    multiplier = BoundedLagrangeMultiplier(0.8, 80.0, learning_rate=3e-4, parameterization="log")
+    values = []
+    for _ in range(16_000):
+        multiplier.step(th.tensor(0.05))
+        values.append(multiplier.value.item())
+    assert values[8_999] == pytest.approx(0.8 * np.exp(9_000 * 3e-4), rel=0.01)
+    first_at_bound = next(i + 1 for i, value in enumerate(values) if value >= 80.0 * (1 - 1e-6))
+    assert first_at_bound == pytest.approx(np.log(100) / 3e-4, rel=0.01)
+    # Started at its bound, it is there from the first update on.
+    pinned = BoundedLagrangeMultiplier(80.0, 80.0, learning_rate=3e-4, parameterization="log")
+    pinned.step(th.tensor(0.05))
+    assert pinned.value.item() == pytest.approx(80.0)
 
 
 def test_target_actor_gives_the_next_actions_and_follows_the_actor():
