@@ -39,9 +39,9 @@ def test_main_job_is_the_zoo_files_lsac_with_its_short_budget_change_only(main_j
     job = main_job
     zoo = constructor_arguments("lsac", "CartPoleSafe-v0")
     assert job.SHORT_BUDGET_SETTINGS == {"lambda_learning_rate": 3e-3} and "lambda_learning_rate" not in zoo
-    assert job.LSAC_SETTINGS == zoo | job.SHORT_BUDGET_SETTINGS
+    assert dict(job.LSAC_SETTINGS) == {**zoo, **job.SHORT_BUDGET_SETTINGS}
     assert job.LSAC_SETTINGS["policy"] == "MlpPolicy" and "n_timesteps" not in job.LSAC_SETTINGS
-    assert isinstance(job.BUDGET, int) and job.BUDGET == job.SAC_REFERENCE["steps"]
+    assert isinstance(job.BUDGET, int) and job.SAC_REFERENCE["steps"] == job.BUDGET
     settings = dict(job.LSAC_SETTINGS)
     model = LSAC(settings.pop("policy"), "CartPoleSafe-v0", **settings)
     assert model.lagrange.optimizer.param_groups[0]["lr"] == pytest.approx(3e-3)

@@ -346,3 +346,20 @@ def test_fixed_lambda_ssac_is_the_final_comparisons_ssac_with_its_multiplier_hel
     assert {k: job.to_dict()[k] for k in same} == {k: ssac.to_dict()[k] for k in same}
     assert job.hyperparams == (*ssac.hyperparams, ("lambda_init", "80.0"), ("lambda_learning_rate", "1e-12"))
     assert job.experiment == "investigate_ssac_fixed_lambda" and not job.certificate
+
+
+def test_first_run_experiment_measures_the_main_jobs_setting_beside_ssac_and_sac(run_py, load_script):
+    jobs = run_py.build_jobs("first-run-cartpole", None, None, False)
+    main_job = load_script(BENCHMARKS.parents[1] / "examples" / "train_lsac_cartpole.py", "train_lsac_cartpole")
+    # Every learner on the same seeds and the main job's budget, on the task itself.
+    settings = {(j.steps, j.env_id, j.env_kwargs, j.train_env_kwargs) for j in jobs}
+    assert settings == {(main_job.BUDGET, "CartPoleSafe-v0", (), ())}
+    by_group = {group: sorted(j.seed for j in jobs if j.group == group) for group in {j.group for j in jobs}}
+    assert by_group == {group: [0, 1, 2] for group in ("lsac", "lsac_lambda_init=80", "lsac_lambda_lr=3e-3", "ssac", "sac")}
+    groups = {j.group: j for j in jobs if j.seed == 0}
+    assert groups["lsac"].hyperparams == () and groups["sac"].hyperparams == () and groups["sac"].algo == "sac"
+    assert groups["ssac"].hyperparams == sys.modules["experiments"].SSAC_TUNED
+    # The main job's one change to the zoo file's LSAC is the setting this experiment measured.
+    measured = {name: eval(value) for name, value in groups["lsac_lambda_lr=3e-3"].hyperparams}
+    assert measured == main_job.SHORT_BUDGET_SETTINGS
+    assert "lambda_learning_rate:3e-3" in run_py.train_command(groups["lsac_lambda_lr=3e-3"], "logs")
