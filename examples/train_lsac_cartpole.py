@@ -31,9 +31,10 @@ ENV_ID = "CartPoleSafe-v0"
 BUDGET = 10_000
 #: The one change to the zoo file's LSAC for a budget of about 10 000 steps: the multiplier learns 10x faster. With
 #: Table 1's setting on CartPole-Safe the decrease condition is infeasible and lambda climbs from 0.8 towards its
-#: bound 80 by about the learning rate per update in log(lambda) (docs/lsac.md, "Feasibility"): at 3e-4 that takes
-#: about 15 000 updates, so the zoo file's LSAC ends this budget at lambda of about 10 and is not safe yet; at 3e-3 it
-#: takes about 1 500. Chosen on 5 seeds at this budget (docs/lsac.md, "The main job's setting").
+#: bound 80 by about the learning rate per update in log(lambda) (docs/lsac.md, "The multiplier's climb"): at 3e-4
+#: that takes about 15 000 updates, so the zoo file's LSAC ends this budget at lambda 4.5-15 (safe on 2 of 5 seeds);
+#: at 3e-3 it takes about 1 500 (safe on 4 of 5). Chosen on 5 seeds at this budget (docs/lsac.md, "The main job's
+#: setting"), where the seeds do not resolve the difference.
 SHORT_BUDGET_SETTINGS: dict[str, Any] = {"lambda_learning_rate": 3e-3}
 #: LSAC's constructor arguments: the zoo file's entry (edit zoo_hyperparams/lsac.yml) with SHORT_BUDGET_SETTINGS.
 LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID) | SHORT_BUDGET_SETTINGS
