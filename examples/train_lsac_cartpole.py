@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from sb3_lyapunov import LSAC
+from sb3_lyapunov.envs import SAFE_ENVS
 from sb3_lyapunov.evaluation import SafetyEvalResult, evaluate_safety
 from sb3_lyapunov.rl_zoo import constructor_arguments
 
@@ -40,8 +41,8 @@ SHORT_BUDGET_SETTINGS: dict[str, Any] = {"lambda_learning_rate": 3e-3}
 LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID) | SHORT_BUDGET_SETTINGS
 #: The safety target of the verdict: at most this many violating steps (|x| > 4) per 250-step episode.
 MAX_VIOLATIONS = 0.5
-#: Episode length of CartPoleSafe-v0 (its time limit); an episode that ends before it fell or left the track.
-EPISODE_STEPS = 250
+#: Episode length of CartPoleSafe-v0 (its registered time limit); an episode that ends before it fell or left the track.
+EPISODE_STEPS = SAFE_ENVS[ENV_ID][1]
 #: SB3's SAC on the same task at this job's budget, from docs/results.md (table first_run_cartpole): steps, seeds,
 #: final deterministic return, safety cost and violating steps per episode (mean +/- SD over seeds).
 SAC_REFERENCE = {
