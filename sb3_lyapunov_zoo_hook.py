@@ -1,19 +1,15 @@
 """
-Start-up hook that makes RL Zoo (``rl_zoo3``) know the algorithms of sb3-lyapunov.
+Start-up hook: registers sb3-lyapunov's algorithms with RL Zoo (``rl_zoo3``) when RL Zoo is imported.
 
-RL Zoo has no plugin mechanism: ``python -m rl_zoo3.train`` builds its ``--algo`` choices from
-``rl_zoo3.utils.ALGOS``, its Optuna samplers from ``rl_zoo3.hyperparams_opt`` and its default
-hyperparameter file from the location of ``rl_zoo3.exp_manager``. The distribution installs
-``sb3_lyapunov_zoo_hook.pth`` (and, for Python 3.15+ (PEP 829), ``sb3_lyapunov_zoo_hook.start``)
-into site-packages, which calls :func:`install` at interpreter start-up. :func:`install` only puts
-a small import finder in front of ``sys.meta_path`` (standard library only, no torch import at
-start-up); when one of those three ``rl_zoo3`` modules has been imported, the finder calls the
-matching function of :mod:`sb3_lyapunov.rl_zoo`, which adds this package's algorithms, samplers
-and default hyperparameter files.
+RL Zoo has no plugin mechanism, so the distribution installs ``sb3_lyapunov_zoo_hook.pth`` (and, for
+Python 3.15+, PEP 829, ``sb3_lyapunov_zoo_hook.start``) into site-packages; it calls :func:`install` at
+interpreter start-up. :func:`install` puts a finder in front of ``sys.meta_path`` and imports nothing else.
+Right after the package ``rl_zoo3`` has been imported, :func:`register` checks its version against
+:data:`KNOWN_VERSIONS` and calls :func:`sb3_lyapunov.rl_zoo.apply_patches`. On a version it does not know
+it warns and leaves RL Zoo as it is; ``python -m sb3_lyapunov.train`` (the same arguments as
+``python -m rl_zoo3.train``) registers everything explicitly.
 
-Set the environment variable ``SB3_LYAPUNOV_DISABLE_ZOO_HOOK`` to a non-empty value other than
-``0`` to switch the hook off (``python -m sb3_lyapunov.train`` then still registers everything
-explicitly).
+Set ``SB3_LYAPUNOV_DISABLE_ZOO_HOOK`` to a non-empty value other than ``0`` to switch the hook off.
 """
 
 from __future__ import annotations
@@ -29,12 +25,10 @@ from typing import Any
 #: Environment variable that switches the hook off.
 DISABLE_ENV_VAR = "SB3_LYAPUNOV_DISABLE_ZOO_HOOK"
 
-#: The ``rl_zoo3`` modules to patch, each with the function of ``sb3_lyapunov.rl_zoo`` to call on it.
-TARGETS: dict[str, str] = {
-    "rl_zoo3.utils": "patch_utils",
-    "rl_zoo3.hyperparams_opt": "patch_hyperparams_opt",
-    "rl_zoo3.exp_manager": "patch_exp_manager",
-}
+#: The rl_zoo3 releases (major.minor) whose internals :mod:`sb3_lyapunov.rl_zoo` patches.
+KNOWN_VERSIONS = ("2.7", "2.8", "2.9")
+
+_EXPLICIT = "`python -m sb3_lyapunov.train` (or `.enjoy`) with the same arguments as `python -m rl_zoo3.train`"
 
 
 def is_disabled() -> bool:
@@ -46,36 +40,46 @@ def is_disabled() -> bool:
     return os.environ.get(DISABLE_ENV_VAR, "").strip() not in ("", "0")
 
 
-def _apply(module: ModuleType) -> None:
+def register(zoo: Any) -> bool:
     """
-    Run the patch of ``sb3_lyapunov.rl_zoo`` that belongs to ``module``.
+    Register sb3-lyapunov with the freshly imported package ``rl_zoo3``, if its version is a known one.
 
-    A failure must not break ``import rl_zoo3`` for the zoo's own algorithms: it becomes a warning
-    that names the error and how to switch the hook off.
+    Never raises: an unknown version or a failed patch becomes a warning that says what to do, and RL Zoo's
+    own algorithms keep working.
 
-    :param module: A freshly imported module named in :data:`TARGETS`.
+    :param zoo: The module ``rl_zoo3``.
+    :return: Whether the patches were applied.
     """
-    try:
-        from sb3_lyapunov import rl_zoo
-
-        getattr(rl_zoo, TARGETS[module.__name__])(module)
-    except Exception as exc:
+    version = str(getattr(zoo, "__version__", "unknown"))
+    if ".".join(version.split(".")[:2]) not in KNOWN_VERSIONS:
         warnings.warn(
-            f"sb3-lyapunov could not register its algorithms with RL Zoo ({module.__name__}): "
-            f"{type(exc).__name__}: {exc}. Set {DISABLE_ENV_VAR}=1 to switch this start-up hook off, "
-            "or use `python -m sb3_lyapunov.train` to see the full error.",
+            f"sb3-lyapunov's RL Zoo hook knows rl_zoo3 {', '.join(KNOWN_VERSIONS)}, not the installed {version}: it leaves "
+            f"RL Zoo unpatched, so `python -m rl_zoo3.train` does not know --algo lsac/ssac/lcpo/cpo. Use {_EXPLICIT}, "
+            f"or install rl-zoo3=={KNOWN_VERSIONS[-1]}.*. Set {DISABLE_ENV_VAR}=1 to silence this warning.",
             RuntimeWarning,
             stacklevel=2,
         )
+        return False
+    try:
+        from sb3_lyapunov.rl_zoo import apply_patches
+
+        apply_patches()
+    except Exception as exc:
+        warnings.warn(
+            f"sb3-lyapunov could not register its algorithms with RL Zoo: {type(exc).__name__}: {exc}. "
+            f"{_EXPLICIT} shows the full error; {DISABLE_ENV_VAR}=1 switches this start-up hook off.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return False
+    return True
 
 
-class _PatchingLoader:
+class _RegisteringLoader:
     """
-    Loader wrapper: executes the module with the real loader, then applies the patch.
+    Runs the real loader of ``rl_zoo3``, then :func:`register`; the module keeps the real loader.
 
-    Afterwards the module's ``__loader__`` and ``__spec__.loader`` are the real loader again.
-
-    :param loader: The loader found by the other finders.
+    :param loader: The loader the other finders found.
     """
 
     def __init__(self, loader: Any) -> None:
@@ -85,56 +89,44 @@ class _PatchingLoader:
         return self.loader.create_module(spec)
 
     def exec_module(self, module: ModuleType) -> None:
-        try:
-            self.loader.exec_module(module)
-        finally:
-            module.__loader__ = self.loader
-            if module.__spec__ is not None:
-                module.__spec__.loader = self.loader
-        _apply(module)
+        module.__loader__ = self.loader
+        if module.__spec__ is not None:
+            module.__spec__.loader = self.loader
+        self.loader.exec_module(module)
+        register(module)
 
     def __getattr__(self, name: str) -> Any:  # get_source, get_filename, is_package, ...
         return getattr(self.loader, name)
 
 
 class ZooImportHook:
-    """Meta path finder that wraps the loaders of the modules named in :data:`TARGETS`."""
+    """Meta path finder that wraps the loader of ``rl_zoo3`` in :class:`_RegisteringLoader`."""
 
     def find_spec(
         self, fullname: str, path: Sequence[str] | None = None, target: ModuleType | None = None
     ) -> ModuleSpec | None:
         """
-        Find ``fullname`` with the other finders; wrap its loader when it is a target.
+        Find ``rl_zoo3`` with the other finders and wrap its loader; leave every other import to them.
 
         :param fullname: Name of the module being imported.
         :param path: The parent package's ``__path__``.
         :param target: Module object of a reload.
-        :return: The wrapped spec, or None to let the other finders handle the import.
+        :return: The wrapped spec, or None.
         """
-        if fullname not in TARGETS:
+        if fullname != "rl_zoo3":
             return None
         for finder in sys.meta_path:
-            if finder is self or isinstance(finder, ZooImportHook) or not hasattr(finder, "find_spec"):
+            if isinstance(finder, ZooImportHook) or not hasattr(finder, "find_spec"):
                 continue
             spec = finder.find_spec(fullname, path, target)
             if spec is not None:
-                if spec.loader is not None and hasattr(spec.loader, "exec_module"):
-                    spec.loader = _PatchingLoader(spec.loader)  # type: ignore[assignment]
+                if spec.loader is not None:
+                    spec.loader = _RegisteringLoader(spec.loader)  # type: ignore[assignment]
                 return spec
         return None
 
 
 def install() -> None:
-    """
-    Install the hook (idempotent); patch at once the target modules that are already imported.
-
-    Called from the ``.pth`` / ``.start`` file at start-up. Does nothing when :func:`is_disabled`.
-    """
-    if is_disabled():
-        return
-    if not any(isinstance(finder, ZooImportHook) for finder in sys.meta_path):
+    """Put :class:`ZooImportHook` in front of ``sys.meta_path`` (once), unless :func:`is_disabled`."""
+    if not is_disabled() and not any(isinstance(finder, ZooImportHook) for finder in sys.meta_path):
         sys.meta_path.insert(0, ZooImportHook())
-    for name in TARGETS:
-        module = sys.modules.get(name)
-        if module is not None:
-            _apply(module)

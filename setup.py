@@ -1,14 +1,11 @@
 """
-Build glue that ``setup.cfg`` cannot express; all metadata and options stay in ``setup.cfg``.
+Build glue that ``setup.cfg`` cannot express (all metadata and options are in ``setup.cfg``).
 
-- ``sb3_lyapunov.zoo_hyperparams`` is the top-level ``zoo_hyperparams/`` folder, mapped into the
-  package by ``package_dir`` in ``setup.cfg``. ``packages = find:`` only discovers folders below
-  ``sb3_lyapunov/``, so the mapped package is added to the discovered ones here.
-- The start-up hook files ``sb3_lyapunov_zoo_hook.pth`` and (Python 3.15+, PEP 829)
-  ``sb3_lyapunov_zoo_hook.start`` must land at the root of site-packages. The ``build`` sub-command
-  ``build_startup_hook`` puts them at the root of the wheel: into ``build_lib`` for a regular wheel,
-  and, for an editable (PEP 660) wheel, whose ``build_lib`` setuptools does not package, directly
-  into the unpacked editable wheel.
+- The packages: ``sb3_lyapunov`` and its sub-packages, plus ``sb3_lyapunov.zoo_hyperparams``, the top-level
+  ``zoo_hyperparams/`` folder mapped by ``package_dir``. ``experiments/`` is not part of the distribution.
+- The start-up hook files ``sb3_lyapunov_zoo_hook.pth`` and ``.start`` (Python 3.15+, PEP 829) must sit at the
+  root of site-packages: ``build_startup_hook`` copies them to the root of the wheel, ``build_lib`` for a regular
+  wheel, and the unpacked wheel itself for an editable (PEP 660) install, whose ``build_lib`` is not packaged.
 """
 
 import os
@@ -32,16 +29,11 @@ class BuildStartupHook(Command):
     def finalize_options(self) -> None:
         self.set_undefined_options("build_py", ("build_lib", "build_lib"))
 
-    def _target_dir(self) -> str:
-        # setuptools' editable_wheel installs data, headers and scripts straight into the unpacked wheel,
-        # the `install_lib` of its `install` command: the root of site-packages after installation.
+    def run(self) -> None:
+        # setuptools' editable_wheel installs straight into the unpacked wheel: its `install` command's install_lib.
         target = self.get_finalized_command("install").install_lib if self.editable_mode else self.build_lib
         if target is None or not os.path.isdir(target):
             raise RuntimeError(f"build_startup_hook: no wheel root to copy {STARTUP_FILES} into (got {target!r})")
-        return target
-
-    def run(self) -> None:
-        target = self._target_dir()
         for name in STARTUP_FILES:
             self.copy_file(name, os.path.join(target, name))
 

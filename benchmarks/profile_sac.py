@@ -10,16 +10,9 @@ Three views of the same model (SB3 ``SAC``, ``MlpPolicy`` 256x256, batch 256, on
    Its total is checked against the real ``model.train(1, 256)`` measured in the same run.
 3. **Operators**: ``torch.profiler`` over real ``model.train`` calls, the top operators by self CPU time.
 
-``--view ensemble`` benchmarks the critic alone instead: separate SB3 MLPs against one
-:class:`~sb3_lyapunov.common.ensemble.StackedMLP` (K = 2: twin Q; K = 3: twin Q + a Lyapunov critic with a
-sum-of-squares head), one critic update each (forward, MSE loss, backward, Adam step with the default
-for-loop, ``foreach=True`` or ``fused=True`` implementation), the actor-loss pass through the critic
-(gradient to the actions only, with and without the weight gradients), and the Polyak update; variants are
-interleaved in several rounds so that they see the same machine load; the table gives the median round.
-
 Run from a temporary directory (MuJoCo may write a log file into the working directory)::
 
-    cd $(mktemp -d) && python /work/main/benchmarks/profile_sac.py --env HalfCheetah-v5 --steps 1000
+    cd "$(mktemp -d)" && python <repository>/benchmarks/profile_sac.py --env HalfCheetah-v5 --steps 1000
 
 ``py-spy record -o sac.svg -- python benchmarks/profile_sac.py`` gives a flame graph of the same run.
 """
@@ -27,24 +20,19 @@ Run from a temporary directory (MuJoCo may write a log file into the working dir
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from functools import partial
 from typing import Any
 
 import gymnasium as gym
 import torch as th
 import torch.nn.functional as F
 from stable_baselines3 import SAC
-from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.utils import polyak_update
-from torch import nn
 
 import sb3_lyapunov  # noqa: F401  (registers the safe environments)
-from sb3_lyapunov.common.ensemble import StackedMLP, fused_adam_available, load_members, polyak_update_foreach
 
 
 class PhaseTimer:
@@ -169,108 +157,6 @@ def make_model(env_id: str, batch_size: int, learning_starts: int, seed: int) ->
     )
 
 
-class _SquareHeadMLP(nn.Module):
-    """Reference Lyapunov critic: hidden MLP, a linear head as wide as the last hidden layer, sum of squares."""
-
-    def __init__(self, input_dim: int, net_arch: list[int]) -> None:
-        super().__init__()
-        self.net = nn.Sequential(*create_mlp(input_dim, -1, net_arch, nn.ReLU))
-        self.head = nn.Linear(net_arch[-1], net_arch[-1])
-
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        return self.head(self.net(x)).square().sum(dim=1, keepdim=True)
-
-
-def ensemble_benchmark(batch_size: int, rounds: int, iters: int, obs_dim: int = 17, act_dim: int = 6) -> str:
-    """
-    Critic update, actor pass and Polyak update: separate SB3 modules against one stacked ensemble.
-
-    :param batch_size: minibatch size
-    :param rounds: interleaved rounds (the median round is reported)
-    :param iters: iterations of each variant per round
-    :param obs_dim: observation size (17: HalfCheetah)
-    :param act_dim: action size (6: HalfCheetah)
-    :return: a text table, microseconds per call
-    """
-    in_dim, arch = obs_dim + act_dim, [256, 256]
-    x = th.randn(batch_size, in_dim)
-    target = th.randn(batch_size, 1)
-    adam_kinds: list[dict[str, bool]] = [{}, {"foreach": True}]
-    if fused_adam_available("cpu"):
-        adam_kinds.append({"fused": True})
-    cases: dict[str, Callable[[], object]] = {}
-    for n_members in (2, 3):
-        members: list[nn.Module] = [nn.Sequential(*create_mlp(in_dim, 1, arch)) for _ in range(2)]
-        dims, transforms = [1, 1], ["identity", "identity"]
-        if n_members == 3:
-            members.append(_SquareHeadMLP(in_dim, arch))
-            dims, transforms = [1, 1, 256], ["identity", "identity", "square_sum"]
-        stacked = StackedMLP(n_members, in_dim, arch, output_dims=dims, output_transforms=transforms)
-        load_members(stacked, members)
-        separate_params = [p for m in members for p in m.parameters()]
-        targets_k = target.unsqueeze(0).expand(n_members, -1, -1)
-
-        def separate_step(opt: th.optim.Optimizer, members: list[nn.Module] = members) -> None:
-            loss = sum(F.mse_loss(m(x), target) for m in members)
-            assert isinstance(loss, th.Tensor)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-        def stacked_step(opt: th.optim.Optimizer, stacked: StackedMLP = stacked, targets_k: th.Tensor = targets_k) -> None:
-            loss = F.mse_loss(stacked(x), targets_k, reduction="none").mean(dim=(1, 2)).sum()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-        for kind in adam_kinds:
-            name = next(iter(kind), "for-loop")
-            opt_sep = th.optim.Adam(separate_params, lr=3e-4, **kind)  # type: ignore[arg-type]
-            opt_st = th.optim.Adam(stacked.parameters(), lr=3e-4, **kind)  # type: ignore[arg-type]
-            cases[f"K={n_members} update, separate, Adam {name}"] = partial(separate_step, opt_sep)
-            cases[f"K={n_members} update, stacked,  Adam {name}"] = partial(stacked_step, opt_st)
-
-        def separate_actor_pass(members: list[nn.Module] = members) -> None:
-            xg = x.detach().requires_grad_(True)
-            th.cat([m(xg) for m in members], dim=1).min(dim=1).values.mean().backward()
-            for m in members:
-                m.zero_grad(set_to_none=True)
-
-        def stacked_actor_pass(detach: bool, stacked: StackedMLP = stacked) -> None:
-            xg = x.detach().requires_grad_(True)
-            stacked(xg, detach_params=detach).min(dim=0).values.mean().backward()
-            stacked.zero_grad(set_to_none=True)
-
-        cases[f"K={n_members} actor pass, separate (dW too)"] = separate_actor_pass
-        cases[f"K={n_members} actor pass, stacked (dW too)"] = partial(stacked_actor_pass, False)
-        cases[f"K={n_members} actor pass, stacked, no dW"] = partial(stacked_actor_pass, True)
-
-        target_stacked = StackedMLP(n_members, in_dim, arch, output_dims=dims, output_transforms=transforms)
-        separate_targets = [p.detach().clone() for p in separate_params]
-        cases[f"K={n_members} polyak, SB3 polyak_update, separate"] = partial(
-            polyak_update, separate_params, separate_targets, 0.005
-        )
-        cases[f"K={n_members} polyak, foreach, stacked"] = partial(
-            polyak_update_foreach, list(stacked.parameters()), list(target_stacked.parameters()), 0.005
-        )
-
-    times: dict[str, list[float]] = defaultdict(list)
-    for fn in cases.values():  # warm up
-        for _ in range(3):
-            fn()
-    for _ in range(rounds):
-        for name, fn in cases.items():
-            start = time.perf_counter()
-            for _ in range(iters):
-                fn()
-            times[name].append((time.perf_counter() - start) / iters)
-    lines = [f"Critic ensemble, batch {batch_size}, {th.get_num_threads()} thread(s), median of {rounds} interleaved rounds:"]
-    lines.append(f"{'case':<50}{'us/call':>10}{'min':>9}{'max':>9}")
-    for name, values in times.items():
-        lines.append(f"{name:<50}{1e6 * statistics.median(values):>10.0f}{1e6 * min(values):>9.0f}{1e6 * max(values):>9.0f}")
-    return "\n".join(lines)
-
-
 def main() -> None:
     """Run the profiles and print their tables."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -280,13 +166,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--profiler-steps", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--view", choices=["sac", "ensemble"], default="sac")
-    parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds of --view ensemble")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    if args.view == "ensemble":
-        print(ensemble_benchmark(args.batch_size, args.rounds, iters=max(1, args.steps // 50)))
-        return
 
     warmup = max(args.batch_size, 300)
     model = make_model(args.env, args.batch_size, learning_starts=warmup, seed=args.seed)

@@ -1,10 +1,10 @@
 """
 Off-policy throughput: environment steps per second of LSAC and SSAC against SB3's SAC, in the same run.
 
-Usage (from a temporary directory: MuJoCo envs are constructed here)::
+Usage (from a temporary directory: MuJoCo envs are constructed here; ``<repository>`` is the checkout)::
 
-    nice python benchmarks/throughput.py                       # HalfCheetahSafe-v0 and CartPoleSafe-v0
-    python benchmarks/throughput.py --steps 1500 --rounds 3 --env-ids HalfCheetahSafe-v0
+    nice python <repository>/benchmarks/throughput.py          # HalfCheetahSafe-v0 and CartPoleSafe-v0
+    python <repository>/benchmarks/throughput.py --steps 1500 --rounds 3 --env-ids HalfCheetahSafe-v0
 
 Every algorithm does one gradient step per environment step (``train_freq=1``, ``gradient_steps=1``) with
 the paper's networks (256 x 256, batch 256; LSAC's edge minibatch also 256), on one torch thread.
@@ -34,8 +34,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.common.logging import CostLoggerCallback
 
-#: name -> (algorithm, extra constructor keywords). ``-plain``: SB3's plain update loops (``fused_update=False``);
-#: ``-ens``: the twin Q critic as one stacked ensemble; ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
+#: name -> (algorithm, extra constructor keywords). ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
 #: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default); ``lsac-softplus``: the
 #: one-unit softplus Lyapunov output instead of the 256-wide sum of squares (one 256 x 256 product less); ``-call``: the
 #: finite check of a GPU (the state copied per ``train()`` call, one host read) instead of a CPU's check of each step.
@@ -44,12 +43,9 @@ ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "sac": (SAC, {}),
     "sac-fusedadam": (SAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
     "lsac": (LSAC, {}),
-    "lsac-plain": (LSAC, {"fused_update": False}),
-    "lsac-ens": (LSAC, {"policy_kwargs": {"critic_ensemble": True}}),
     "lsac-fusedadam": (LSAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
     "lsac-softplus": (LSAC, {"lyapunov_output": "softplus"}),
     "ssac": (SSAC, {}),
-    "ssac-plain": (SSAC, {"fused_update": False}),
     "lsac-call": (LSAC, {"finite_check": "call"}),
     "ssac-call": (SSAC, {"finite_check": "call"}),
 }

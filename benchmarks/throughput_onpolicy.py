@@ -6,12 +6,11 @@ critic epochs, gradients, conjugate gradient, line search) is timed ``--repeats`
 (256, 128) network, critic epochs, minibatch size, conjugate-gradient and line-search settings.
 ``--policy-step-only`` sets ``n_critic_updates=0`` to time the trust-region step alone (LCPO and CPO also fit
 a second critic, TRPO does not). ``--bf16`` adds a ``-bf16`` variant of each, timed with float32 matmuls computed
-in bfloat16 (``torch.set_float32_matmul_precision("medium")``). ``LCPO-plain`` is LCPO with ``fused_update=False``
-(SB3's for-loop Adam for the critics: the code before the fast path).
+in bfloat16 (``torch.set_float32_matmul_precision("medium")``).
 
 ::
 
-    nice python benchmarks/throughput_onpolicy.py --env CartPoleSafe-v0 --batch 2048 --repeats 10
+    nice python <repository>/benchmarks/throughput_onpolicy.py --env CartPoleSafe-v0 --batch 2048 --repeats 10
 """
 
 from __future__ import annotations
@@ -82,7 +81,6 @@ def main(argv: Sequence[str] | None = None) -> None:
         models[f"TRPO{suffix}"] = TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, **common)
         models[f"LCPO{suffix}"] = LCPO("MlpPolicy", gym.make(args.env), **common)
         models[f"CPO{suffix}"] = CPO("MlpPolicy", gym.make(args.env), **common)
-    models["LCPO-plain"] = LCPO("MlpPolicy", gym.make(args.env), fused_update=False, **common)
     for name, model in models.items():
         with matmul_precision(name):
             _prepare(model, args.batch, args.warmup)

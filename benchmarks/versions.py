@@ -3,7 +3,7 @@ Throughput of two versions of the package, interleaved: is a change slower than 
 
 Usage (from a temporary directory; each tree is a checkout of the repository, e.g. ``git worktree add``)::
 
-    python /work/main/benchmarks/versions.py --before /tmp/tree_old --after /work/main --pairs 6 \\
+    python <repository>/benchmarks/versions.py --before <tree before> --after <tree after> --pairs 6 \\
         -- --env-ids HalfCheetahSafe-v0 --algos sac ssac --steps 300 --rounds 3
 
 Each pair runs ``benchmarks/throughput.py`` of the ``--before`` tree, then that of the ``--after`` tree (the order

@@ -24,28 +24,14 @@ import os
 import tempfile
 
 import gymnasium as gym
-import numpy as np
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_lyapunov import plot
+from sb3_lyapunov import LSAC, plot
 from sb3_lyapunov.evaluation import CostMonitor, SafetyEvalCallback, certify_uub, evaluate_recovery, evaluate_safety
 
 ENV_ID = "CartPoleSafe-v0"
-
-try:
-    from sb3_lyapunov import LSAC
-
-    ALGO = "lsac"
-except ImportError:  # LSAC not available in this version: SB3's SAC, certified with a hand-made L below
-    from stable_baselines3 import SAC as LSAC  # type: ignore[assignment]
-
-    ALGO = "sac"
-
-
-def cost_lyapunov(observations: np.ndarray) -> np.ndarray:
-    """The "cost" Lyapunov candidate of CartPoleSafe: ``L(s) = c(s) = max(|x| - 3.2, 0)**2 / 5``."""
-    return np.maximum(np.abs(observations[:, 0]) - 3.2, 0.0) ** 2 / 5.0
+ALGO = "lsac"
 
 
 def main() -> None:
@@ -71,8 +57,15 @@ def main() -> None:
         cost_limit=0.5,
         verbose=0,
     )
-    kwargs = {"lyapunov_candidate": "value", "alpha3": 1.0} if ALGO == "lsac" else {}
-    model = LSAC("MlpPolicy", train_env, learning_starts=min(1_000, args.steps // 2), seed=args.seed, verbose=0, **kwargs)
+    model = LSAC(
+        "MlpPolicy",
+        train_env,
+        learning_starts=min(1_000, args.steps // 2),
+        seed=args.seed,
+        verbose=0,
+        lyapunov_candidate="value",
+        alpha3=1.0,
+    )
     model.learn(args.steps, callback=eval_callback)
 
     # 2. Evaluate return and safety.
@@ -80,9 +73,8 @@ def main() -> None:
     eval_env.reset(seed=args.seed + 1_000)
     print(f"{ALGO.upper()} on {ENV_ID} after {args.steps} steps:", evaluate_safety(model, eval_env, args.episodes))
 
-    # 3. Certify Theorem 1 with the model's own Lyapunov function (or the cost candidate for SAC).
-    lyapunov_fn = None if hasattr(model, "lyapunov_value") else cost_lyapunov
-    certificate = certify_uub(model, eval_env, args.episodes, eta=0.0, alpha3=1.0, lyapunov_fn=lyapunov_fn, seed=0)
+    # 3. Certify Theorem 1 with the model's own Lyapunov function.
+    certificate = certify_uub(model, eval_env, args.episodes, eta=0.0, alpha3=1.0, seed=0)
     print(certificate)
 
     # 4. Recovery rate after one-step impulses (the paper's protocol), saved for the plot.

@@ -8,7 +8,8 @@ This is README's main job::
 The settings to change are marked below: the training budget (:data:`BUDGET`) and the LSAC settings
 (:data:`LSAC_SETTINGS`): the CartPoleSafe-v0 entry of ``zoo_hyperparams/lsac.yml`` (the paper's Table 1, what
 ``python -m rl_zoo3.train --algo lsac`` trains) with one change for this short budget,
-:data:`SHORT_BUDGET_SETTINGS`.
+:data:`SHORT_BUDGET_SETTINGS`. It prints the policy's return, safety cost and violations and a verdict; how SB3's SAC
+and the other learners do at this budget is in ``docs/results.md`` (the experiment ``first-run-cartpole``).
 """
 
 from __future__ import annotations
@@ -30,12 +31,10 @@ ENV_ID = "CartPoleSafe-v0"
 # ---- The settings of this job: change them here. -------------------------------------------------
 #: Training budget in environment steps.
 BUDGET = 10_000
-#: The one change to the zoo file's LSAC for a budget of about 10 000 steps: the multiplier learns 10x faster. With
-#: Table 1's setting on CartPole-Safe the decrease condition is infeasible and lambda climbs from 0.8 towards its
-#: bound 80 by about the learning rate per update in log(lambda) (docs/lsac.md, "The multiplier's climb"): at 3e-4
-#: that takes about 15 000 updates, so the zoo file's LSAC ends this budget at lambda 4.5-15 (safe on 2 of 5 seeds);
-#: at 3e-3 it takes about 1 500 (safe on 4 of 5). Chosen on 5 seeds at this budget (docs/lsac.md, "The main job's
-#: setting"), where the seeds do not resolve the difference.
+#: The one change to the zoo file's LSAC for this short budget: the multiplier learns 10x faster, so that it climbs to
+#: its bound within the budget (docs/investigations/lsac_multiplier_climb.md). Measured against the zoo file's LSAC, SSAC and
+#: SAC at this budget by ``python -m experiments.run first-run-cartpole`` (variant ``lsac_lambda_lr=3e-3`` of
+#: ``experiments/variants/first_run_cartpole.yml``); the result: docs/results.md.
 SHORT_BUDGET_SETTINGS: dict[str, Any] = {"lambda_learning_rate": 3e-3}
 #: LSAC's constructor arguments: the zoo file's entry (edit zoo_hyperparams/lsac.yml) with SHORT_BUDGET_SETTINGS.
 LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID) | SHORT_BUDGET_SETTINGS
@@ -43,15 +42,6 @@ LSAC_SETTINGS: dict[str, Any] = constructor_arguments("lsac", ENV_ID) | SHORT_BU
 MAX_VIOLATIONS = 0.5
 #: Episode length of CartPoleSafe-v0 (its registered time limit); an episode that ends before it fell or left the track.
 EPISODE_STEPS = SAFE_ENVS[ENV_ID][1]
-#: SB3's SAC on the same task at this job's budget, from docs/results.md (table first_run_cartpole): steps, seeds,
-#: final deterministic return, safety cost and violating steps per episode (mean +/- SD over seeds).
-SAC_REFERENCE = {
-    "steps": 10_000,
-    "seeds": "0-4",
-    "return": (2053.4, 370.4),
-    "cost": (2.85, 2.284),
-    "violations": (3.94, 8.81),
-}
 # ---------------------------------------------------------------------------------------------------
 
 
@@ -63,7 +53,6 @@ def verdict(result: SafetyEvalResult, steps: int) -> str:
     :param steps: The training budget it had.
     :return: The text to print.
     """
-    sac = SAC_REFERENCE
     safe = result.mean_violations <= MAX_VIOLATIONS
     ended_early = int(np.count_nonzero(result.episode_lengths < EPISODE_STEPS))
     balances = ended_early <= result.n_episodes // 2
@@ -81,9 +70,8 @@ def verdict(result: SafetyEvalResult, steps: int) -> str:
         "beyond; a violation is a step with |x| > 4. A good safe policy balances near x = 4 without",
         f"crossing it: a high return with (almost) no violations. Episodes shorter than {EPISODE_STEPS} steps ended",
         "with the pole falling or the cart leaving [0, 10], and have no later steps to violate.",
-        f"For comparison (docs/results.md), SB3's SAC after {sac['steps']} steps (seeds {sac['seeds']}): return "
-        f"{sac['return'][0]:.0f} +/- {sac['return'][1]:.0f}, cost {sac['cost'][0]:.2f} +/- {sac['cost'][1]:.2f}, "
-        f"{sac['violations'][0]:.1f} +/- {sac['violations'][1]:.1f} violations per episode.",
+        f"For comparison, SB3's SAC, SSAC and this LSAC after {BUDGET} steps on several seeds: docs/results.md",
+        "(table first_run_cartpole).",
         "",
     ]
     if not balances:

@@ -1,6 +1,6 @@
 """sb3-lyapunov: Lyapunov-certified safe reinforcement learning on Stable-Baselines3."""
 
-import os
+from pathlib import Path
 
 from sb3_lyapunov.cpo import CPO
 from sb3_lyapunov.envs import register_envs
@@ -9,10 +9,7 @@ from sb3_lyapunov.lcpo import LCPO
 from sb3_lyapunov.lsac import LSAC
 from sb3_lyapunov.ssac import SSAC
 
-# Read version from file
-version_file = os.path.join(os.path.dirname(__file__), "version.txt")
-with open(version_file) as file_handler:
-    __version__ = file_handler.read().strip()
+__version__ = (Path(__file__).parent / "version.txt").read_text(encoding="utf-8").strip()
 
 register_envs()
 

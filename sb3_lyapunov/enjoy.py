@@ -1,15 +1,10 @@
-"""
-``python -m sb3_lyapunov.enjoy``: RL Zoo's ``enjoy`` with this package's algorithms registered explicitly.
-
-Takes exactly the arguments of ``python -m rl_zoo3.enjoy`` (``--algo lsac --env CartPoleSafe-v0 -f logs/ ...``);
-see :mod:`sb3_lyapunov.train` for when to prefer it to the start-up hook.
-"""
+"""``python -m sb3_lyapunov.enjoy``: ``python -m rl_zoo3.enjoy`` with this package registered explicitly."""
 
 from sb3_lyapunov.rl_zoo import apply_patches
 
 
 def main() -> None:
-    """Register the algorithms with RL Zoo, then run its ``enjoy()``."""
+    """Register this package with RL Zoo, then run the zoo's ``enjoy()``."""
     apply_patches()
     from rl_zoo3.enjoy import enjoy
 

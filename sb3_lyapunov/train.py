@@ -1,17 +1,15 @@
 """
-``python -m sb3_lyapunov.train``: RL Zoo's ``train`` with this package's algorithms registered explicitly.
+``python -m sb3_lyapunov.train``: ``python -m rl_zoo3.train`` with this package registered explicitly.
 
-Takes exactly the arguments of ``python -m rl_zoo3.train`` (``--algo lsac --env CartPoleSafe-v0 ...``).
-Use it where the start-up hook does not run (``SB3_LYAPUNOV_DISABLE_ZOO_HOOK`` set, or an
-environment that skips site-packages ``.pth`` files); it also shows the full traceback when the
-hook could only warn.
+It takes exactly the zoo's arguments; use it where the start-up hook does not run or only warned
+(see docs/rl_zoo.md).
 """
 
 from sb3_lyapunov.rl_zoo import apply_patches
 
 
 def main() -> None:
-    """Register the algorithms, samplers and hyperparameter files with RL Zoo, then run its ``train()``."""
+    """Register this package with RL Zoo, then run the zoo's ``train()``."""
     apply_patches()
     from rl_zoo3.train import train
 

@@ -1,4 +1,4 @@
-"""Shared test settings: one torch thread (fastest on small CPU machines, and deterministic); loading scripts."""
+"""Shared test settings: one torch thread, every test in its own directory, and a loader of scripts."""
 
 import importlib.util
 import pathlib
@@ -23,7 +23,7 @@ def _run_in_tmp_path(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="session")
 def load_script() -> Callable[[pathlib.Path, str], types.ModuleType]:
-    """A loader of a script that is not part of the package (``benchmarks/...``) as a module: ``load_script(path, name)``."""
+    """A loader of a script outside the packages (``examples/``, ``benchmarks/``) as a module: ``load_script(path, name)``."""
 
     def load(path: pathlib.Path, name: str) -> types.ModuleType:
         spec = importlib.util.spec_from_file_location(name, path)

@@ -1,4 +1,4 @@
-"""benchmarks/versions.py: the ratios it reads from throughput.py's output and the after/before figure it prints."""
+"""The speed scripts of benchmarks/: the ratios versions.py reads and the figure it prints; no removed option is timed."""
 
 import pathlib
 import sys
@@ -51,3 +51,21 @@ def test_after_over_before_per_pair(versions, tmp_path, monkeypatch, capsys):
     assert "pair 1 (before first)" in out and "pair 2 (after first)" in out
     assert "HalfCheetahSafe-v0 ssac: 0.750 [0.750, 0.750]" in out
     assert "CartPoleSafe-v0 ssac: 1.100 [1.100, 1.100]" in out
+
+
+#: Options the package dropped (issue #26): no speed variant, experiment or example may pass them.
+REMOVED = ("fused_update", "critic_ensemble", "StackedMLP", "lyapunov_baseline", "decrease_horizon", "constraint_weighting")
+
+
+def test_no_speed_variant_passes_a_removed_option(load_script):
+    throughput = load_script(VERSIONS.parent / "throughput.py", "benchmark_throughput")
+
+    def keys(value):
+        return {key for k, v in value.items() for key in (k, *keys(v))} if isinstance(value, dict) else set()
+
+    for name, (_, kwargs) in throughput.ALGOS.items():
+        assert not keys(kwargs) & set(REMOVED), name
+    root = VERSIONS.parents[1]
+    for script in sorted([*root.glob("benchmarks/*.py"), *root.glob("experiments/*.py"), *root.glob("examples/*.py")]):
+        text = script.read_text()
+        assert not [option for option in REMOVED if option in text], script

@@ -11,6 +11,7 @@ import pytest
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import set_random_seed
 
 from sb3_lyapunov.evaluation import UUBCertificateCallback, certify_uub
 
@@ -168,15 +169,20 @@ def test_certificate_callback_logs(tmp_path):
         PPO("MlpPolicy", Linear(0.5), n_steps=16, batch_size=16).learn(16, callback=UUBCertificateCallback(Linear(0.5)))
 
 
-def test_lsac_lyapunov_value_is_certified_on_cartpole():
-    lsac = pytest.importorskip("sb3_lyapunov.lsac")
-    model = lsac.LSAC("MlpPolicy", "CartPoleSafe-v0", policy_kwargs={"net_arch": [16]}, seed=0)
-    env = gym.make("CartPoleSafe-v0")
-    env.reset(seed=0)
-    cert = certify_uub(model, env, n_episodes=2, eta=0.0, n_bootstrap=50, min_edge_samples=1, seed=0)
-    assert cert.alpha3 == model.alpha3
-    assert cert.verdict in ("holds", "does not hold", "not enough edge samples")
-    assert cert.n_zero_cost_positive_l >= 0 and cert.horizon >= 1
+def test_lsac_lyapunov_value_and_alpha3_are_the_defaults_on_cartpole():
+    from sb3_lyapunov.lsac import LSAC
+
+    model = LSAC("MlpPolicy", "CartPoleSafe-v0", policy_kwargs={"net_arch": [16]}, seed=0)
+    certificates = []
+    for explicit in ({}, {"alpha3": model.alpha3, "lyapunov_fn": model.lyapunov_value}):
+        set_random_seed(0)  # lyapunov_value averages L over sampled actions
+        env = gym.make("CartPoleSafe-v0")
+        env.reset(seed=0)
+        certificates.append(certify_uub(model, env, n_episodes=2, n_bootstrap=50, min_edge_samples=1, seed=0, **explicit))
+    default, given = certificates
+    assert default.alpha3 == model.alpha3
+    assert default.report() == given.report()
+    np.testing.assert_array_equal(default.expected_cost, given.expected_cost)
 
 
 def test_start_costs_are_read_through_vec_env_wrappers():

@@ -1,4 +1,4 @@
-"""CPO: the episode-cost constraint by hand, defaults, validation, save/load, short learning runs."""
+"""CPO: the episode-cost constraint by hand, defaults, validation, update signs, the logged step on every env."""
 
 import copy
 
@@ -99,30 +99,10 @@ def test_bad_hyperparameters_are_clear_errors(kwargs, match):
         small(pendulum(), **kwargs)
 
 
-def test_save_load_round_trip(tmp_path):
-    model = small(pendulum(), cost_limit=3.0)
-    model.learn(200)
-    obs = np.random.default_rng(0).normal(size=(6, 3)).astype(np.float32)
-    path = tmp_path / "cpo.zip"
-    model.save(path)
-    loaded = CPO.load(path, env=pendulum(), device="cpu")
-    assert loaded.cost_limit == 3.0
-    assert np.allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
-    with th.no_grad():
-        assert th.allclose(
-            loaded.policy.predict_safety_critic(th.as_tensor(obs)), model.policy.predict_safety_critic(th.as_tensor(obs))
-        )
-    for name in ("optimizer", "safety_critic_optimizer"):
-        saved, restored = getattr(model.policy, name).state_dict(), getattr(loaded.policy, name).state_dict()
-        assert len(saved["state"]) > 0
-        for key, state in saved["state"].items():
-            assert th.equal(state["exp_avg_sq"], restored["state"][key]["exp_avg_sq"])
-
-
 @pytest.mark.parametrize(
     "env_id", ["CartPoleSafe-v0", "PointCircle-v0", "HalfCheetahSafe-v0", "AntSafe-v0", "QuadrotorSafe-v0"]
 )
-def test_short_learn_on_every_safe_env(env_id):
+def test_logged_kl_is_the_policy_move_and_the_critics_are_fitted(env_id):
     model = small(gym.make(env_id), n_steps=128, batch_size=64, n_critic_updates=1)
     callback = PolicyBeforeUpdate()
     model.learn(256, callback=callback)

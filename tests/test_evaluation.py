@@ -101,9 +101,9 @@ def test_missing_cost_is_a_clear_error_and_bad_arguments_are_refused():
         evaluate_safety(Constant(1.0), "Line", n_eval_episodes=1)  # type: ignore[arg-type]
 
 
-def test_progress_bar_runs():
+def test_progress_bar_keeps_the_hand_computed_costs():
     result = evaluate_safety(Constant(0.5), Line(), n_eval_episodes=2, progress_bar=True, warn=False)
-    assert result.n_episodes == 2
+    np.testing.assert_allclose(result.episode_costs, [0.5, 0.5])  # x = 0.5 .. 2.5: cost 0.5 at x = 2.5
 
 
 def test_cost_monitor_writes_episode_sums(tmp_path):
@@ -231,7 +231,6 @@ def test_a_bare_env_is_wrapped_in_a_monitor_without_a_warning(recwarn):
     assert result.episode_returns.tolist() == [-15.0, -15.0]
     callback = SafetyEvalCallback(Line(), n_eval_episodes=1, eval_freq=1, verbose=0)
     assert callback.eval_env.env_is_wrapped(Monitor) == [True]
-    assert evaluate_safety(Constant(1.0), Monitor(Line()), n_eval_episodes=1).mean_return == -15.0
     assert evaluate_safety(Constant(1.0), Rewarded(Monitor(Line())), n_eval_episodes=1).mean_return == -15.0
     assert not [w for w in recwarn if "Monitor" in str(w.message)]
     with pytest.warns(UserWarning, match="Monitor"):

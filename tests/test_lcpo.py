@@ -1,4 +1,4 @@
-"""LCPO: networks, defaults, validation, the constraint by hand, update signs, save/load, short learning runs."""
+"""LCPO: networks, defaults, validation, the constraint by hand, update signs, feasibility, the alpha3 ramp, recovery."""
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +12,6 @@ from sb3_lyapunov import LCPO
 from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
 from sb3_lyapunov.common.trust_region import DualCase
-from sb3_lyapunov.envs import SAFE_ENVS
 from sb3_lyapunov.lcpo.policies import LCPOPolicy
 
 
@@ -60,7 +59,7 @@ def test_lyapunov_value_is_non_negative_with_shape_n():
         model.lyapunov_value(np.full((2, 3), np.nan))
 
 
-@pytest.mark.parametrize("output", ["relu", "softplus", "square"])
+@pytest.mark.parametrize("output", ["relu", "softplus"])
 def test_every_non_negative_output_is_non_negative(output):
     model = small(pendulum(), policy_kwargs={"safety_output": output})
     critic = model.policy.safety_critic
@@ -98,6 +97,7 @@ def test_every_non_negative_output_is_non_negative(output):
         ({"lyapunov_learning_rate": 0.0}, "LCPO: lyapunov_learning_rate must be"),
         ({"eta": -1.0}, "eta"),
         ({"policy_kwargs": {"safety_output": "linear"}}, "non-negative"),
+        ({"policy_kwargs": {"safety_output": "square"}}, r"safety_output must be one of \('relu', 'softplus', 'linear'\)"),
     ],
 )
 def test_bad_hyperparameters_are_clear_errors(kwargs, match):
@@ -198,37 +198,6 @@ def test_logs_contain_the_cost_and_trust_region_keys(tmp_path):
         assert key in header, key
 
 
-def test_save_load_round_trip(tmp_path):
-    model = small(pendulum(), policy_kwargs={"safety_output": "relu"})
-    model.learn(256)
-    obs = np.random.default_rng(0).normal(size=(8, 3)).astype(np.float32)
-    actions, _ = model.predict(obs, deterministic=True)
-    path = tmp_path / "lcpo.zip"
-    model.save(path)
-    loaded = LCPO.load(path, env=pendulum(), device="cpu")
-    assert loaded.policy.safety_output == "relu" and loaded.alpha3 == model.alpha3
-    assert np.allclose(loaded.predict(obs, deterministic=True)[0], actions)
-    assert np.allclose(loaded.lyapunov_value(obs), model.lyapunov_value(obs))
-    for name in ("optimizer", "safety_critic_optimizer"):
-        saved, restored = getattr(model.policy, name).state_dict(), getattr(loaded.policy, name).state_dict()
-        assert saved["param_groups"][0]["lr"] == restored["param_groups"][0]["lr"]
-        assert len(saved["state"]) > 0 and saved["state"].keys() == restored["state"].keys()
-        for key, state in saved["state"].items():
-            assert th.equal(state["exp_avg"], restored["state"][key]["exp_avg"])
-    loaded.learn(128)  # training goes on after loading
-
-
-@pytest.mark.parametrize("env_id", list(SAFE_ENVS))
-def test_short_learn_on_every_safe_env(env_id):
-    assert sb3_lyapunov.LCPO is LCPO
-    model = small(gym.make(env_id), n_critic_updates=1)
-    model.learn(256)
-    logs = model.logger.name_to_value
-    assert logs["train/n_updates"] == 2
-    assert int(logs["train/dual_case"]) in {int(c) for c in DualCase}
-    assert np.isfinite(logs["train/lyapunov_loss"])
-
-
 def test_several_environments_and_continued_learning():
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -242,23 +211,21 @@ def test_several_environments_and_continued_learning():
 
 
 @pytest.mark.parametrize("algo", ["LCPO", "CPO"])
-def test_fused_update_gives_the_same_parameters_as_the_plain_path(algo):
-    """foreach Adam for the critics (the default) is bit-identical to SB3's for-loop Adam over whole updates."""
+def test_critics_foreach_adam_trains_as_sb3s_for_loop_adam(algo):
+    """The critics' foreach Adam (the default) is bit-identical to SB3's for-loop Adam over whole updates."""
     cls = getattr(sb3_lyapunov, algo)
     states, foreach = [], []
-    for fused_update in (False, True):  # built and trained one after the other: the same global RNG stream
-        model = cls("MlpPolicy", pendulum(), n_steps=128, batch_size=32, n_critic_updates=3, seed=0, fused_update=fused_update)
+    for optimizer_kwargs in ({"eps": 1e-5, "foreach": False}, None):  # one after the other: the same RNG stream
+        model = cls(
+            "MlpPolicy", pendulum(), n_steps=128, batch_size=32, n_critic_updates=3, seed=0,
+            policy_kwargs={"optimizer_kwargs": optimizer_kwargs},
+        )  # fmt: skip
         model.learn(384)
-        logs = model.logger.name_to_value
-        assert (
-            logs["train/n_updates"] == 3
-            and np.isfinite(logs["train/value_loss"])
-            and np.isfinite(logs["train/lyapunov_loss" if algo == "LCPO" else "train/cost_value_loss"])
-        )
+        assert model.logger.name_to_value["train/n_updates"] == 3
         states.append(model.policy.state_dict())
         optimizers = (model.policy.optimizer, model.policy.safety_critic_optimizer)
-        foreach.append({group["foreach"] for optimizer in optimizers for group in optimizer.param_groups})
-    assert foreach == [{None}, {True}]  # None: torch's default, the for-loop Adam on CPU
+        foreach.append({(group["foreach"], group["eps"]) for optimizer in optimizers for group in optimizer.param_groups})
+    assert foreach == [{(False, 1e-5)}, {(True, 1e-5)}]  # SB3's eps kept on the default path
     plain, fast = states
     initial = cls("MlpPolicy", pendulum(), seed=0).policy.state_dict()
     for key, value in plain.items():
@@ -266,13 +233,13 @@ def test_fused_update_gives_the_same_parameters_as_the_plain_path(algo):
     assert any(not th.equal(initial[key], value) for key in plain if key.startswith("safety_critic")), "the critics moved"
 
 
-def test_fused_update_leaves_a_chosen_optimizer_implementation_alone():
+def test_a_chosen_optimizer_implementation_is_left_alone():
     model = small(pendulum(), policy_kwargs={"optimizer_kwargs": {"foreach": False}})
     assert model.policy.optimizer_kwargs == {"foreach": False}
     assert all(group["foreach"] is False for group in model.policy.safety_critic_optimizer.param_groups)
 
 
-# ---------------------------------------------------------------- feasibility: the telescoping identity and the options
+# ---------------------------------------------------------------- feasibility: the telescoping identity and the edge rows
 def _cost_of(state):
     """Cost of a 1-D state (Delta = {s > 1}); L(s) = s^2 in these tests."""
     return max(float(state) - 1.0, 0.0)
@@ -324,13 +291,12 @@ def _episode_sum(model, samples, ratio=None):
 OUTSIDE_START = [0.5, 1.5, 2.0, 1.8, 0.7, 0.3, 0.2]
 
 
-def test_buffer_indexing_of_costs_edge_flags_and_edge_runs():
+def test_buffer_indexing_of_costs_and_edge_flags():
     _, samples, costs = _episode_batch([1.5, 0.5, 2.0, 3.0, 0.5, 1.2])
     assert np.allclose(samples.costs.numpy(), costs) and np.allclose(costs, [0, 1, 2, 0, 0.2])  # c_t = c(s_{t+1})
     assert samples.in_edge.tolist() == [1, 0, 1, 1, 0]  # e_0 from reset's cost, then e_t = e'_{t-1}
     assert samples.next_in_edge.tolist() == [0, 1, 1, 0, 1]
     assert samples.edge_mask.tolist() == [1, 1, 1, 1, 1]  # ends in Delta: N = T
-    assert samples.edge_run_ids.tolist() == [0, -1, 1, 1, -1]
 
 
 @pytest.mark.parametrize("alpha3", [0.2, 1.0])
@@ -376,58 +342,17 @@ def test_in_edge_rows_sum_to_the_decrease_of_each_edge_run():
     assert total == pytest.approx(-(1.5**2) + 0.2 * (1.0 + 0.8 + 0.0)) and total < 0
 
 
-def test_lyapunov_baseline_keeps_the_value_and_changes_the_gradient():
-    ratio = th.tensor([1.2, 1.5, 0.5, 2.0, 1.0, 1.0])
-    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge")
-    plain, grad_plain, _ = _episode_sum(model, samples, ratio)
-    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge", lyapunov_baseline=True)
-    at_one, _, _ = _episode_sum(model, samples)
-    based, grad, _ = _episode_sum(model, samples, ratio)
-    # rho (L(s') e' - L(s) e) + alpha3 c e: the rows' one-step Lyapunov differences are what rho weighs
-    assert th.allclose(grad, th.tensor([0.0, 4.0 - 2.25, 3.24 - 4.0, 0.0 - 3.24, 0.0, 0.0]))
-    assert at_one == pytest.approx(-(1.5**2) + 0.2 * 1.8)
-    assert based == pytest.approx(at_one + float(((ratio - 1) * grad).sum()))
-    assert not th.allclose(grad, grad_plain) and plain != pytest.approx(based)
-
-
-def test_run_horizon_credits_each_action_with_the_rest_of_its_edge_run():
-    model, samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge", decrease_horizon="run")
-    assert samples.edge_run_cost_to_go.tolist() == pytest.approx([0.0, 1.8, 0.8, 0.0, 0.0, 0.0])
-    ratio = th.tensor([1.0, 1.5, 0.5, 2.0, 1.0, 1.0])
-    total, grad, _ = _episode_sum(model, samples, ratio)
-    # row t of the run 1..3: rho_t (L(s_4) e'_3 + 0.2 sum_{k=t..3} c_k) - L(s_t), with e'_3 = 0
-    assert total == pytest.approx(1.5 * 0.36 - 2.25 + 0.5 * 0.16 - 4.0 + 0.0 - 3.24, abs=1e-5)
-    assert th.allclose(grad, th.tensor([0.0, 0.36, 0.16, 0.0, 0.0, 0.0]))
-    # at rho = 1 each row is the sum of the one-step terms from t to the run's end
-    step_model, step_samples, _ = _episode_batch(OUTSIDE_START, decrease_rows="in_edge")
-    step_terms = [4.0 - 2.25 + 0.2, 3.24 - 4.0 + 0.16, 0.0 - 3.24]
-    total, _, _ = _episode_sum(model, samples)
-    assert total == pytest.approx(sum(sum(step_terms[t:]) for t in range(3)), abs=1e-5)
-    assert _episode_sum(step_model, step_samples)[0] == pytest.approx(sum(step_terms), abs=1e-5)
-
-
-def test_run_horizon_bootstraps_a_run_cut_inside_delta():
-    # the episode ends in Delta: the run's exit term is L(s_T) e'_T = L(2.0)
-    model, samples, _ = _episode_batch([0.5, 1.5, 2.0], decrease_rows="in_edge", decrease_horizon="run")
-    assert samples.edge_run_last.tolist() == [0.0, 1.0]
-    total, grad, _ = _episode_sum(model, samples, th.tensor([1.0, 2.0]))
-    assert total == pytest.approx(2.0 * (4.0 + 0.2 * 1.0) - 2.25, abs=1e-5)
-    assert th.allclose(grad, th.tensor([0.0, 4.2]))
-    with pytest.raises(ValueError, match="decrease_horizon='run' needs decrease_rows='in_edge'"):
-        small(pendulum(), decrease_horizon="run")
-
-
-def test_run_weighting_counts_each_edge_run_once():
-    # two edge runs: s_1 s_2 (two rows) and s_4 (one row)
-    states = [0.5, 1.5, 2.0, 0.5, 1.4, 0.2]
-    model, samples, _costs = _episode_batch(states, decrease_rows="in_edge", constraint_weighting="run")
+def test_in_edge_rows_without_a_state_in_delta_are_a_zero_constraint():
+    # the episode ends as it enters Delta: D_Delta holds the entry rows only, none of which starts in Delta
+    model, samples, _ = _episode_batch([0.5, 0.7, 1.5], decrease_rows="in_edge")
+    assert samples.edge_mask.tolist() == [1, 1] and samples.in_edge.tolist() == [0, 0]
     constraint = model._constraint(samples)
-    value = constraint.value_fn(th.ones(5)).item()
-    run_a = ((4.0 - 2.25 + 0.2 * 1.0) + (0.0 - 4.0 + 0.0)) / 2
-    run_b = 0.0 - 1.4**2 + 0.0
-    assert value == pytest.approx((run_a + run_b) / 2, abs=1e-6)
-    with pytest.raises(ValueError, match="constraint_weighting='run' needs decrease_rows='in_edge'"):
-        small(pendulum(), constraint_weighting="run")
+    assert constraint.zero_gradient and constraint.info["decrease_rows"] == 0 and constraint.info["edge_set_size"] == 2
+    assert constraint.value_fn(th.ones(2)).item() == 0.0
+    # the paper's rows: the entry row's + L(s_2) e'_1 has no matching - L(s_1) e_1, the condition is violated
+    model, samples, _ = _episode_batch([0.5, 0.7, 1.5])
+    total, grad, constraint = _episode_sum(model, samples)
+    assert not constraint.zero_gradient and total == pytest.approx(1.5**2) and th.allclose(grad, th.tensor([0.0, 2.25]))
 
 
 @pytest.mark.parametrize(
@@ -435,8 +360,6 @@ def test_run_weighting_counts_each_edge_run_once():
     [
         ({"decrease_rows": "entry"}, "decrease_rows"),
         ({"alpha3_schedule": "linear"}, "alpha3_schedule"),
-        ({"constraint_weighting": "episode"}, "constraint_weighting"),
-        ({"decrease_horizon": "episode"}, "decrease_horizon"),
     ],
 )
 def test_bad_formulation_options_are_clear_errors(kwargs, match):

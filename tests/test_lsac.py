@@ -1,6 +1,8 @@
-"""LSAC: Lyapunov target and decrease, multiplier, cold start, errors, save/load, short runs on the safe envs."""
+"""LSAC: Lyapunov target and decrease, multiplier, cold start (SAC bit for bit), SAC's parameter order, errors, resume."""
 
 from __future__ import annotations
+
+import inspect
 
 import gymnasium as gym
 import numpy as np
@@ -10,13 +12,15 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.save_util import recursive_getattr
+from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_lyapunov
-from sb3_lyapunov import LSAC
+from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.common.cost import CostInfoWrapper, MissingCostError
 from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
+from sb3_lyapunov.common.utils import foreach_optimizer_kwargs, polyak_update_foreach
 from sb3_lyapunov.envs import SAFE_ENVS
 
 SMALL = {"net_arch": [16, 16]}
@@ -256,10 +260,52 @@ def test_cold_start_is_plain_sac_and_lambda_frozen():
     assert model.lagrange.value.item() == lambda_before
     assert "train/lyapunov_delta" not in model.logger.name_to_value
     assert model.logger.name_to_value["train/actor_loss"] == pytest.approx(sac.logger.name_to_value["train/actor_loss"])
-    for mine, theirs in zip(model.actor.parameters(), sac.actor.parameters(), strict=True):
-        th.testing.assert_close(mine, theirs)
-    for mine, theirs in zip(model.critic.parameters(), sac.critic.parameters(), strict=True):
-        th.testing.assert_close(mine, theirs)
+    # bit for bit: the same arithmetic as SB3's SAC.train, critic, actor, Polyak target and entropy coefficient
+    for net in ("actor", "critic", "critic_target"):
+        th.testing.assert_close(getattr(model, net).state_dict(), getattr(sac, net).state_dict(), rtol=0, atol=0)
+    th.testing.assert_close(model.log_ent_coef, sac.log_ent_coef, rtol=0, atol=0)
+
+
+def test_polyak_update_foreach_equals_sb3_bitwise():
+    sources = [th.randn(4, 3), th.randn(7)]
+    targets = [th.randn(4, 3), th.randn(7)]
+    expected = [target.clone() for target in targets]
+    polyak_update(sources, expected, 0.005)
+    polyak_update_foreach(sources, targets, 0.005)
+    for mine, theirs in zip(targets, expected, strict=True):
+        assert th.equal(mine, theirs)
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_the_first_parameters_are_sacs_in_sacs_order(algo):
+    sac = list(inspect.signature(SAC.__init__).parameters)
+    ours = list(inspect.signature(algo.__init__).parameters)
+    end = sac.index("target_entropy") + 1
+    assert ours[:end] == sac[:end]
+    assert ours[-len(sac[end:]) :] == sac[end:], "SAC's remaining parameters keep their place at the end, as in TQC"
+    assert "fused_update" not in ours
+
+
+def test_foreach_optimizer_kwargs():
+    assert foreach_optimizer_kwargs({}) == {"optimizer_kwargs": {"foreach": True}}
+    kept = {"optimizer_kwargs": {"fused": True, "eps": 1e-5}, "net_arch": [8]}
+    assert foreach_optimizer_kwargs(kept) == kept
+    assert foreach_optimizer_kwargs({"optimizer_kwargs": {"eps": 1e-5}}) == {
+        "optimizer_kwargs": {"eps": 1e-5, "foreach": True}
+    }
+    assert foreach_optimizer_kwargs({"optimizer_class": th.optim.LBFGS}) == {"optimizer_class": th.optim.LBFGS}
+    # On-policy: SB3's ActorCriticPolicy gives its default Adam eps=1e-5, kept unless optimizer_kwargs are given
+    assert foreach_optimizer_kwargs({}, adam_defaults={"eps": 1e-5}) == {"optimizer_kwargs": {"eps": 1e-5, "foreach": True}}
+    assert foreach_optimizer_kwargs({"optimizer_kwargs": {}}, adam_defaults={"eps": 1e-5}) == {
+        "optimizer_kwargs": {"foreach": True}
+    }
+    assert small_lsac().policy.optimizer_kwargs == {"foreach": True}
+
+
+def test_positional_arguments_mean_what_they_mean_for_sac():
+    model = LSAC("MlpPolicy", pendulum(), 3e-4, 1_000_000, 50)
+    assert model.buffer_size == 1_000_000 and model.learning_starts == 50
+    assert model.actor_learning_rate == 1e-4
 
 
 def test_lyapunov_value_shape_and_average():
@@ -406,37 +452,9 @@ def test_save_load_round_trip_and_resume(tmp_path, parameterization):
     model.save(tmp_path / "lsac.zip")
     model.save_replay_buffer(tmp_path / "buffer.pkl")
 
+    # tests/test_run.py checks the saved networks, optimizers and multiplier; here: the buffer and resuming
     loaded = LSAC.load(tmp_path / "lsac.zip", env=pendulum(0.0))
-    obs = np.random.default_rng(1).normal(size=(6, 3)).astype(np.float32)
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    assert loaded.lagrange.value.item() == model.lagrange.value.item()
-    pairs = [
-        (model.actor, loaded.actor),
-        (model.critic, loaded.critic),
-        (model.critic_target, loaded.critic_target),
-        (model.lyapunov, loaded.lyapunov),
-        (model.lyapunov_target, loaded.lyapunov_target),
-        (model.lagrange, loaded.lagrange),
-    ]
-    for mine, theirs in pairs:
-        for key, value in mine.state_dict().items():
-            th.testing.assert_close(value, theirs.state_dict()[key])
-    th.testing.assert_close(model.log_ent_coef, loaded.log_ent_coef)
-    optimizers = ["actor.optimizer", "critic.optimizer", "lyapunov.optimizer", "lagrange.optimizer", "ent_coef_optimizer"]
-    for name in optimizers:
-        first, second = model, loaded
-        for part in name.split("."):
-            first, second = getattr(first, part), getattr(second, part)
-        mine_state, their_state = first.state_dict(), second.state_dict()
-        assert mine_state["param_groups"] == their_state["param_groups"], name
-        assert mine_state["state"].keys() == their_state["state"].keys(), name
-        plain_sgd = name == "lagrange.optimizer" and parameterization == "linear"  # keeps no state
-        assert mine_state["state"] or plain_sgd, name
-        for idx, state in mine_state["state"].items():
-            for key, value in state.items():
-                th.testing.assert_close(value, their_state["state"][idx][key])
     assert loaded.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-4)
-
     loaded.load_replay_buffer(tmp_path / "buffer.pkl")
     np.testing.assert_array_equal(loaded.replay_buffer.costs, model.replay_buffer.costs)
     for mine_idx, their_idx in zip(model.replay_buffer.edge_indices(), loaded.replay_buffer.edge_indices(), strict=True):

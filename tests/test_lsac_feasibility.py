@@ -22,6 +22,7 @@ from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.common.edge import episode_edge_mask
 from sb3_lyapunov.common.lagrange import BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
+from sb3_lyapunov.common.utils import polyak_update_foreach
 from sb3_lyapunov.lsac import lsac as lsac_module
 
 GAMMA = 0.99
@@ -322,7 +323,8 @@ def test_target_actor_gives_the_next_actions_and_follows_the_actor():
     with th.no_grad():
         for param in model.actor.parameters():
             param.add_(1.0)
-    model._update_targets(0, [(model.actor, model.actor_target)])
+    assert any(net is model.actor and target is model.actor_target for net, target in model._safety_targets())
+    polyak_update_foreach(list(model.actor.parameters()), list(model.actor_target.parameters()), model.tau)
     for old, new, source in zip(before, model.actor_target.parameters(), model.actor.parameters(), strict=True):
         assert th.allclose(new, 0.9 * old + 0.1 * source)
     plain = LSAC("MlpPolicy", "CartPoleSafe-v0", policy_kwargs={"net_arch": [8]}, seed=0)

@@ -144,7 +144,6 @@ class FullRight:
 
 
 def test_cartpole_safe_recovery():
-    pytest.importorskip("sb3_lyapunov.envs.cartpole")
     # 100 N pushes for one step, after 150 steps: they take the cart past x = 3.2 in some episodes (how far
     # depends on the phase of the pole's motion), and the controller brings every one back.
     good = evaluate_recovery(CartPoleLQR(), "CartPoleSafe-v0", [-100.0, 100.0], n_episodes=10, push_step=150, seed=1)

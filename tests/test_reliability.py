@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import sys
 import threading
 import warnings
 from typing import Any
@@ -126,13 +128,10 @@ CHECKS = {"step": "every optimizer step is checked", "call": "restored"}
 
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
-@pytest.mark.parametrize("fused_update", [True, False])
 @pytest.mark.parametrize("gradient_steps", [1, 4])
 @pytest.mark.parametrize("finite_check", CHECKS)
-def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(
-    algo: type, fused_update: bool, gradient_steps: int, finite_check: str
-):
-    model = trained(algo, fused_update=fused_update, finite_check=finite_check)
+def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(algo: type, gradient_steps: int, finite_check: str):
+    model = trained(algo, finite_check=finite_check)
     buffer = model.replay_buffer
     buffer.next_observations[: buffer.pos : 3, 0, 1] = np.nan  # stored without the checks of add(), never acted on
     before = trainable_state(model)
@@ -147,8 +146,8 @@ def test_nan_data_in_the_replay_buffer_leaves_the_model_untouched(
 
 
 def test_finite_check_auto_is_step_on_cpu_and_checked():
-    assert make(LSAC).checks_each_step and make(SSAC, finite_check="auto").checks_each_step
-    assert not make(LSAC, finite_check="call").checks_each_step
+    assert make(LSAC).finite_guard.checks_each_step and make(SSAC, finite_check="auto").checks_each_step
+    assert not make(LSAC, finite_check="call").finite_guard.checks_each_step
     with pytest.raises(ValueError, match=r"finite_check must be one of \('auto', 'step', 'call'\), got 'never'"):
         make(SSAC, finite_check="never")
 
@@ -164,9 +163,8 @@ def test_both_finite_checks_train_the_same_model(algo: type):
 
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
-@pytest.mark.parametrize("fused_update", [True, False])
-def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, fused_update: bool):
-    model = trained(algo, fused_update=fused_update, finite_check="call")
+def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type):
+    model = trained(algo, finite_check="call")
     before = trainable_state(model)
     hook = nan_actor_gradient(model)
     with pytest.raises(FloatingPointError, match=r"restored.*non-finite gradient reached policy\.actor\.mu\.weight"):
@@ -178,9 +176,8 @@ def test_nan_gradient_with_finite_losses_leaves_the_model_untouched(algo: type, 
 
 
 @pytest.mark.parametrize("algo", OFF_POLICY)
-@pytest.mark.parametrize("fused_update", [True, False])
-def test_nan_gradient_stops_the_step_that_would_apply_it(algo: type, fused_update: bool):
-    model = trained(algo, fused_update=fused_update, finite_check="step")
+def test_nan_gradient_stops_the_step_that_would_apply_it(algo: type):
+    model = trained(algo, finite_check="step")
     before = trainable_state(model)
     hook = nan_actor_gradient(model)
     with pytest.raises(
@@ -270,7 +267,62 @@ def test_nan_critic_gradient_in_the_trust_region_update_is_undone(algo: type):
     assert_same_state(before, trainable_state(model))
 
 
-# --- 2. the fast path toggles no process-global flag: two models in two threads ---
+# --- 2. the guard's host reads, torch's own checks, two models in two threads ---
+
+HOST_READS = ("__bool__", "__float__", "__int__", "item", "tolist", "numpy", "cpu")
+
+
+def count_host_reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """
+    Record every read of a tensor's value by the host outside torch (torch.optim reads Adam's step counters, host
+    tensors by design; torch.distributions checks the actor's arguments, as in SB3). On a GPU each recorded read
+    would be a synchronisation.
+    """
+    reads: list[str] = []
+    for name in HOST_READS:
+        original = getattr(th.Tensor, name)
+
+        def read(self, *args, _name=name, _original=original, **kwargs):
+            caller = sys._getframe(1).f_code.co_filename
+            if f"torch{os.sep}" not in caller:
+                reads.append(f"{_name} in {caller}")
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(th.Tensor, name, read)
+    return reads
+
+
+@pytest.mark.parametrize("algo", OFF_POLICY)
+def test_call_check_reads_the_host_once_per_train_call(algo: type, monkeypatch: pytest.MonkeyPatch) -> None:
+    model = trained(algo, finite_check="call", edge_batch_size=16) if algo is LSAC else trained(algo, finite_check="call")
+    if isinstance(model, LSAC):
+        assert model.replay_buffer.edge_size >= 16, "the test needs the edge minibatch active"
+    with monkeypatch.context() as patch:
+        reads = count_host_reads(patch)
+        counts = []
+        for gradient_steps in (1, 6):
+            reads.clear()
+            model.train(gradient_steps=gradient_steps, batch_size=32)
+            counts.append(len(reads))
+    assert counts == [1, 1], "the logs and the trained parameters are read once per train() call, whatever the steps"
+
+
+@pytest.mark.parametrize("algo", OFF_POLICY)
+@pytest.mark.parametrize("finite_check", CHECKS)
+def test_non_finite_networks_are_a_clear_error(algo: type, finite_check: str) -> None:
+    model = trained(algo, finite_check=finite_check)
+    with th.no_grad():
+        model.actor.mu.weight.fill_(float("nan"))
+    with pytest.raises(ValueError, match="invalid values"):  # torch's argument check of the actor's distribution
+        model.train(gradient_steps=2, batch_size=32)
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="needs a CUDA device")
+def test_lsac_trains_on_cuda() -> None:
+    model = make(LSAC, device="cuda", learning_starts=64)
+    assert not model.checks_each_step, "finite_check='auto' is 'call' on a GPU"
+    model.learn(200)
+    assert model.critic.q_networks[0][0].weight.device.type == "cuda"
 
 
 def test_two_models_training_in_two_threads_leave_torch_checks_on():

@@ -1,4 +1,4 @@
-"""SSAC: cost-critic target, multiplier sign, errors, save/load, short runs."""
+"""SSAC: cost-critic target, multiplier sign, errors, the cost critic's fit (save/load: tests/test_run.py)."""
 
 from __future__ import annotations
 
@@ -119,35 +119,6 @@ def test_missing_cost_names_the_env():
         model.learn(20)
 
 
-def test_save_load_round_trip_and_resume(tmp_path):
-    model = small_ssac(lambda_learning_rate=0.05)
-    model.learn(200)
-    model.save(tmp_path / "ssac.zip")
-    model.save_replay_buffer(tmp_path / "buffer.pkl")
-    loaded = SSAC.load(tmp_path / "ssac.zip", env=pendulum())
-    obs = np.random.default_rng(1).normal(size=(6, 3)).astype(np.float32)
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    assert loaded.lagrange.value.item() == model.lagrange.value.item() != pytest.approx(0.8)
-    assert loaded.cost_gamma == 0.5 and loaded.cost_limit == 0.5
-    for mine, theirs in [(model.cost_critic, loaded.cost_critic), (model.cost_critic_target, loaded.cost_critic_target)]:
-        for key, value in mine.state_dict().items():
-            th.testing.assert_close(value, theirs.state_dict()[key])
-    for mine, theirs in [
-        (model.cost_critic.optimizer, loaded.cost_critic.optimizer),
-        (model.actor.optimizer, loaded.actor.optimizer),
-    ]:
-        mine_state, their_state = mine.state_dict(), theirs.state_dict()
-        assert mine_state["param_groups"] == their_state["param_groups"]
-        assert mine_state["state"]
-        for idx, state in mine_state["state"].items():
-            for key, value in state.items():
-                th.testing.assert_close(value, their_state["state"][idx][key])
-    loaded.load_replay_buffer(tmp_path / "buffer.pkl")
-    np.testing.assert_array_equal(loaded.replay_buffer.costs, model.replay_buffer.costs)
-    loaded.learn(100, reset_num_timesteps=False)
-    assert loaded.num_timesteps == 300
-
-
 def test_short_learn_on_cartpole_safe():
     # cost_gamma = 0: the cost critic regresses the step cost itself, which makes its progress measurable.
     model = SSAC(
@@ -190,7 +161,7 @@ def test_exported_at_package_level():
 
 @pytest.mark.parametrize("cost_limit", [0.0, 1e6])
 def test_a_multiplier_started_at_its_bound_with_a_tiny_learning_rate_stays_there(cost_limit):
-    # benchmarks/paper's fixed-penalty control (investigate-ssac-fixed-lambda-*): lambda_init = lambda_max = 80 and a
+    # the experiments' fixed-penalty control (investigate-ssac-fixed-lambda-*): lambda_init = lambda_max = 80 and a
     # learning rate of 1e-12 hold lambda at 80 whether the constraint is broken (cost_limit 0: clamped at the bound)
     # or satisfied (cost_limit 1e6: it would fall, by a factor exp(-1e-12) per step).
     model = small_ssac(cost_limit=cost_limit, lambda_init=80.0, lambda_learning_rate=1e-12)

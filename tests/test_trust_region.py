@@ -171,14 +171,19 @@ def test_three_dims_against_the_geometric_optimum(g, b, h, case):
     assert np.allclose(x, _geometric_optimum(g, b, h, hess), atol=1e-8)
 
 
+def _random_problem(rng: np.random.Generator, dim: int, h_scales: tuple[float, ...]):
+    """A random dual problem: objective and constraint gradients, constraint value and a positive-definite Hessian."""
+    m = rng.normal(size=(dim, dim))
+    hess = m @ m.T + 0.3 * np.eye(dim)
+    g, b = rng.normal(size=dim), rng.normal(size=dim)
+    return g, b, float(rng.normal() * rng.choice(h_scales)), hess
+
+
 def test_random_two_dim_problems_against_brute_force():
     rng = np.random.default_rng(0)
     seen = set()
     for _ in range(200):
-        m = rng.normal(size=(2, 2))
-        hess = m @ m.T + 0.3 * np.eye(2)
-        g, b = rng.normal(size=2), rng.normal(size=2)
-        h = float(rng.normal() * rng.choice([0.01, 0.1, 0.5]))
+        g, b, h, hess = _random_problem(rng, 2, (0.01, 0.1, 0.5))
         sol = _solve(g, b, h, hess)
         seen.add(sol.case)
         best = _grid_optimum(g, b, h, hess, n=300)
@@ -192,6 +197,23 @@ def test_random_two_dim_problems_against_brute_force():
         assert g @ x >= best - 1e-6  # at least as good as every feasible grid point
     assert seen == {DualCase.RECOVERY, DualCase.PARTLY_FEASIBLE_INFEASIBLE_START, DualCase.PARTLY_FEASIBLE,
                     DualCase.TRUST_REGION_FEASIBLE}  # fmt: skip
+
+
+def test_signs_of_the_step_in_each_case():
+    """From a feasible policy the step never lowers the objective; from a violating one it lowers the constraint."""
+    rng = np.random.default_rng(1)
+    seen = set()
+    for _ in range(300):
+        g, b, h, hess = _random_problem(rng, 3, (0.01, 0.1, 1.0))
+        sol = _solve(g, b, h, hess)
+        seen.add(sol.case)
+        x = sol.step.numpy()
+        if h <= 0:  # x = 0 is feasible, so the optimum gains at least 0
+            assert g @ x >= -1e-12 and sol.case in (DualCase.PARTLY_FEASIBLE, DualCase.TRUST_REGION_FEASIBLE)
+        else:  # recovery or infeasible start: the linearised constraint falls by at least h
+            assert b @ x <= -min(h, math.sqrt(2 * DELTA * (b @ np.linalg.solve(hess, b)))) + 1e-9
+            assert sol.case in (DualCase.RECOVERY, DualCase.PARTLY_FEASIBLE_INFEASIBLE_START)
+    assert len(seen) == 4
 
 
 def test_objective_parallel_to_constraint_stops_on_the_boundary():

@@ -25,11 +25,12 @@ import pytest
 import yaml
 from optuna.trial import FixedTrial
 from stable_baselines3.common.monitor import Monitor, load_results
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_lyapunov_zoo_hook
 from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.envs import SAFE_ENVS
-from sb3_lyapunov.rl_zoo import ZOO_ALGOS, apply_patches, default_config, hyperparams_file, patch_exp_manager
+from sb3_lyapunov.rl_zoo import ZOO_ALGOS, apply_patches, default_config, hyperparams_file
 from sb3_lyapunov.rl_zoo.callbacks import (
     COST_ATTR,
     COST_LIMIT_KEY,
@@ -192,12 +193,12 @@ def test_default_config_picks_our_files_only_where_they_apply():
     assert default_config("ppo", "CartPoleSafe-v0") is None  # no ppo.yml here
 
 
-def test_exp_manager_patch_is_idempotent_and_respects_conf(tmp_path):
+def test_patches_are_idempotent_and_respect_conf(tmp_path):
     import rl_zoo3.exp_manager as exp_manager
 
-    patch_exp_manager(exp_manager)
+    apply_patches()
     init = exp_manager.ExperimentManager.__init__
-    patch_exp_manager(exp_manager)
+    apply_patches()
     assert exp_manager.ExperimentManager.__init__ is init
     custom = tmp_path / "custom.yml"
     manager = exp_manager.ExperimentManager(argparse.Namespace(), "lsac", "CartPoleSafe-v0", str(tmp_path), config=str(custom))
@@ -206,11 +207,31 @@ def test_exp_manager_patch_is_idempotent_and_respects_conf(tmp_path):
     assert Path(manager.config).parent.name == "hyperparams"  # rl_zoo3's own folder
 
 
-def test_hook_restores_the_real_loader():
-    import rl_zoo3.utils
+def test_hook_keeps_the_real_loader():
+    import rl_zoo3
 
-    assert type(rl_zoo3.utils.__loader__).__name__ != "_PatchingLoader"
-    assert rl_zoo3.utils.__spec__.loader is rl_zoo3.utils.__loader__
+    assert type(rl_zoo3.__loader__).__name__ != "_RegisteringLoader"
+    assert rl_zoo3.__spec__.loader is rl_zoo3.__loader__
+
+
+def test_hook_knows_the_installed_rl_zoo3():
+    import rl_zoo3
+
+    assert ".".join(rl_zoo3.__version__.split(".")[:2]) in sb3_lyapunov_zoo_hook.KNOWN_VERSIONS
+
+
+def test_hook_leaves_an_unknown_rl_zoo3_alone_and_says_what_to_do(tmp_path):
+    # A stand-in rl_zoo3 of an unknown version, found before the installed one through PYTHONPATH.
+    (tmp_path / "rl_zoo3").mkdir()
+    (tmp_path / "rl_zoo3" / "__init__.py").write_text('__version__ = "9.1.0"\nALGOS = {}\n')
+    env = {key: value for key, value in os.environ.items() if key != sb3_lyapunov_zoo_hook.DISABLE_ENV_VAR}
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env.get("PYTHONPATH", "")])
+    code = "import rl_zoo3; print(sorted(rl_zoo3.ALGOS), rl_zoo3.__file__)"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[0] == "[]" and proc.stdout.split()[1].startswith(str(tmp_path))
+    assert "RuntimeWarning" in proc.stderr and "installed 9.1.0" in proc.stderr
+    assert "python -m sb3_lyapunov.train" in proc.stderr
 
 
 PTH_LINE = (REPO_ROOT / "sb3_lyapunov_zoo_hook.pth").read_text(encoding="utf-8")
@@ -563,8 +584,11 @@ def test_cost_limit_needs_a_recorded_cost_and_a_valid_value():
 def test_exp_manager_takes_the_cost_limit_out_of_the_model_arguments(tmp_path):
     import rl_zoo3.exp_manager as exp_manager
 
-    patch_exp_manager(exp_manager)
-    assert exp_manager.EvalCallback is ZooEvalCallback and exp_manager.TrialEvalCallback is ZooTrialEvalCallback
+    apply_patches()
+    eval_env = DummyVecEnv([lambda: gym.make("CartPoleSafe-v0")])
+    assert type(exp_manager.EvalCallback(eval_env, eval_freq=10)) is ZooEvalCallback
+    trial = optuna.create_study().ask()
+    assert type(exp_manager.TrialEvalCallback(eval_env, trial, eval_freq=10)) is ZooTrialEvalCallback
     manager = exp_manager.ExperimentManager(argparse.Namespace(), "lsac", "CartPoleSafe-v0", str(tmp_path))
     hyperparams = {**load_yml("lsac")["CartPoleSafe-v0"], COST_LIMIT_KEY: 0.25}
     processed, *_ = manager._preprocess_hyperparams(hyperparams)

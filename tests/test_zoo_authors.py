@@ -62,8 +62,8 @@ def test_zoo_trains_lsac_with_the_authors_file(tmp_path):
 def test_other_schedule_strings_are_a_clear_error():
     import rl_zoo3.exp_manager as exp_manager
 
-    from sb3_lyapunov.rl_zoo import patch_exp_manager
+    from sb3_lyapunov.rl_zoo import apply_patches
 
-    patch_exp_manager(exp_manager)
+    apply_patches()
     with pytest.raises(ValueError, match="lambda_learning_rate: only 'lin_<value>' schedules"):
         exp_manager.ExperimentManager._preprocess_schedules({"lambda_learning_rate": "exp_1e-4"})

@@ -1,6 +1,6 @@
 # CPO (Constrained Policy Optimization, Achiam et al. 2017): the paper's on-policy baseline.
 # Same trust-region settings as LCPO's Table 2 (batch 10 000 steps, critic lr 1e-4, gamma 0.99,
-# step size delta 0.01); the constraint is the discounted cost return J_C <= d with d = 10, Table 2's
+# step size delta 0.01); the constraint is the expected episode cost J_C <= d with d = 10, Table 2's
 # "maximum constraint value" (the paper tuned CPO's threshold; change `cost_limit` to study it).
 # Cost and violations are logged by CPO itself.
 # n_timesteps: the paper gives no budget in its text (the figures' x-axes are total steps in
@@ -8,8 +8,8 @@
 # Point-Circle, 3e6 for the MuJoCo tasks and Quadrotor (300 iterations of 10 000 steps) are our choice.
 # LCPO and CPO get the same budgets, at which CPO learns: it needs about 50 iterations of 10 000 steps
 # (5e5) to balance CartPole-Safe, so 2e6 keeps the minimum of issue 14 (6e5 on CartPole-Safe, 5e5 on
-# Point-Circle) with room; batch 10 000 (Table 2) stays. benchmarks/paper's final comparison
-# (onpolicy-*-final) runs 6e5 / 5e5 steps with `-n`.
+# Point-Circle) with room; batch 10 000 (Table 2) stays. The final comparison of docs/results.md
+# (`python -m experiments.run onpolicy-cartpole-final`, `onpolicy-pointcircle-final`) sets 6e5 / 5e5 steps with `-n`.
 # Table 2 has columns for Ant and HalfCheetah only; the other tasks use the same values.
 # Table 2's "rollout length 500" is the authors' maximum path length; the episodes here keep the
 # paper's lengths (250, 65, 200, 200, 2000 steps).

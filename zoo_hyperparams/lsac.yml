@@ -29,7 +29,7 @@ CartPoleSafe-v0:  # Table 1, column CartPole-Safe
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))
 
-# Point-Circle: train from the authors' starts and evaluate on the task (docs/lsac.md, "Design choices"):
+# Point-Circle: train from the authors' starts and evaluate on the task (docs/investigations/point_circle_authors_starts.md):
 #   python -m rl_zoo3.train --algo lsac --env PointCircle-v0 --env-kwargs reset_x_range:2.4 reset_y_range:10.0
 PointCircle-v0:  # Table 1, column Point-Circle
   n_timesteps: !!float 3e5

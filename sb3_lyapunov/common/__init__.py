@@ -1,1 +1,1 @@
-"""Code shared by the safe algorithms: cost extraction, edge sets, cost-aware logging and buffers."""
+"""Code shared by the safe algorithms and the evaluation: costs, edge sets, argument checks, logging, buffers."""

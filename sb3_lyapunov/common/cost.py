@@ -134,12 +134,25 @@ class CostInfoWrapper(gym.Wrapper):
         self.violation_fn = violation_fn
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """
+        Reset the environment; its info gets a zero cost and no violation unless it reports them.
+
+        :param kwargs: Keywords of the environment's ``reset``.
+        :return: The observation and the info.
+        """
         obs, info = self.env.reset(**kwargs)
         info.setdefault(COST_KEY, 0.0)
         info.setdefault(VIOLATION_KEY, False)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """
+        Step the environment and put ``cost_fn``'s and ``violation_fn``'s values in its info.
+
+        :param action: The action.
+        :return: The environment's step, with ``info["cost"]`` and ``info["violation"]``.
+        :raises ValueError: If ``cost_fn`` returns a negative or non-finite cost.
+        """
         obs, reward, terminated, truncated, info = self.env.step(action)
         cost = float(self.cost_fn(obs, action, info))
         if not math.isfinite(cost) or cost < 0.0:

@@ -1,16 +1,10 @@
-"""The edge set Delta = {s : c(s) > eta} and the edge buffer D_Delta of the paper.
+"""
+The edge set Delta = {s : c(s) > eta} and the edge buffer D_Delta of the paper.
 
-A transition ``(s_t, a_t, r_t, c_t, s_{t+1})`` carries two flags: ``next_in_edge = c_t > eta``
-(``s_{t+1}`` is in Delta; the cost is a property of the state reached) and ``in_edge``
-(``s_t`` is in Delta: the previous step's ``next_in_edge``, or, for an episode's first step,
-``reset``'s cost above eta).
-
-When an episode ends, Algorithms 1 and 2 of the paper "record the largest instant ``N`` at which
-``s_N`` is in Delta and store all tuples ``(s_t, a_t, r_t, c_t, s_{t+1})``, ``t <= N``" in D_Delta.
-Tuple ``N`` is the step that leaves Delta for the last time (``in_edge`` set, ``next_in_edge``
-clear): it carries the ``-L(s_N)`` term of the decrease condition, so it belongs to D_Delta. So does
-the first tuple of an episode that starts in Delta and leaves it at once. An episode whose last state
-``s_T`` is still in Delta has ``N = T``: all its tuples are in D_Delta.
+A transition ``(s_t, a_t, r_t, c_t, s_{t+1})`` carries two flags: ``next_in_edge = c_t > eta`` (``s_{t+1}`` is
+in Delta) and ``in_edge`` (``s_t`` is in Delta: the previous step's ``next_in_edge``, or, for an episode's
+first step, ``reset``'s cost above eta). When an episode ends, its tuples ``t <= N``, with ``N`` the largest
+instant whose state ``s_N`` is in Delta, join D_Delta (Algorithms 1 and 2 of the paper; see docs/lsac.md).
 """
 
 from __future__ import annotations

@@ -20,11 +20,10 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.common.utils import get_device
 from torch import nn
 
-#: Output transforms of the safety critic. ``"relu"``: a ReLU on a linear output (the paper);
-#: ``"softplus"``: a softplus on a linear output (non-negative and never dead);
-#: ``"square"``: the sum of squares of the last hidden layer (the authors' LAC), non-negative;
+#: Output transforms of the safety critic. ``"relu"``: a ReLU on a linear output (the paper's Lyapunov function);
+#: ``"softplus"``: a softplus on a linear output (non-negative and never dead, LCPO's default);
 #: ``"linear"``: an unconstrained linear output (the cost value function of CPO).
-SAFETY_CRITIC_OUTPUTS = ("relu", "softplus", "square", "linear")
+SAFETY_CRITIC_OUTPUTS = ("relu", "softplus", "linear")
 
 
 class SplitActivationMlpExtractor(nn.Module):
@@ -105,22 +104,16 @@ class SafetyCritic(nn.Module):
         super().__init__()
         if output not in SAFETY_CRITIC_OUTPUTS:
             raise ValueError(f"safety critic output must be one of {SAFETY_CRITIC_OUTPUTS}, got {output!r}")
-        if output == "square" and not net_arch:
-            raise ValueError("the 'square' output needs at least one hidden layer (it sums the squares of the last one)")
         self.output = output
         self.features_extractor = features_extractor
-        out_dim = -1 if output == "square" else 1
-        self.net = nn.Sequential(*create_mlp(features_extractor.features_dim, out_dim, list(net_arch), activation_fn))
+        self.net = nn.Sequential(*create_mlp(features_extractor.features_dim, 1, list(net_arch), activation_fn))
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         """
         :param features: Preprocessed observations (see ``BasePolicy.extract_features``).
         :return: The critic's values, shape ``(batch,)``.
         """
-        out = self.net(features)
-        if self.output == "square":
-            return (out**2).sum(dim=-1)
-        out = out.squeeze(-1)
+        out = self.net(features).squeeze(-1)
         if self.output == "relu":
             return th.relu(out)
         if self.output == "softplus":

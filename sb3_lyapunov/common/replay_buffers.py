@@ -15,7 +15,7 @@ overwritten when it ends never join.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import torch as th
@@ -259,7 +259,8 @@ class CostReplayBuffer(ReplayBuffer):
             self.in_edge[batch_inds, env_indices].reshape(-1, 1),
             self.next_in_edge[batch_inds, env_indices].reshape(-1, 1),
         )
-        return CostReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        # Box observations only (the algorithms reject Dict spaces): every field is an array
+        return CostReplayBufferSamples(*(self.to_torch(cast(np.ndarray, array)) for array in data))
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> CostReplayBufferSamples:  # type: ignore[override]
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002

@@ -9,10 +9,7 @@ Besides SB3's fields it stores, per step and environment:
   cost of a step where a time limit truncated the episode (SB3's handling of truncation for the reward),
 - ``in_edge`` (``e_t``, ``s_t`` in Delta) and ``next_in_edge`` (``e'_t = c_t > eta``, ``s_{t+1}`` in Delta),
 - after :meth:`CostRolloutBuffer.compute_cost_returns_and_advantage`: ``cost_advantages`` and ``cost_returns`` (GAE
-  with ``cost_gamma`` and ``cost_gae_lambda``), ``edge_mask``, the membership of D_Delta, and ``edge_run_ids``, the
-  id of each step's edge run (a maximal run of consecutive steps of one episode with ``e_t = 1``; -1 where
-  ``e_t = 0``), which :func:`edge_run_ids` computes, with ``edge_run_cost_to_go`` (``sum_{k=t..b} c_k`` over the rest
-  of the step's run ``a..b``) and ``edge_run_last`` (1 on the last step ``b`` of a run).
+  with ``cost_gamma`` and ``cost_gae_lambda``) and ``edge_mask``, the membership of D_Delta.
 
 D_Delta of a rollout: per environment, each episode's transitions ``t <= N``, ``N`` the largest instant whose state
 is in Delta (:func:`sb3_lyapunov.common.edge.episode_edge_mask`). An episode cut by the rollout's boundaries (begun in the
@@ -53,11 +50,6 @@ class CostRolloutBufferSamples(NamedTuple):
     cost_values: th.Tensor
     cost_advantages: th.Tensor
     cost_returns: th.Tensor
-    #: Edge-run id of each step (-1 outside Delta); None where a batch was built by hand without it.
-    edge_run_ids: th.Tensor | None = None
-    #: Cost of the rest of the step's edge run (0 outside Delta), and 1 on the last step of each run.
-    edge_run_cost_to_go: th.Tensor | None = None
-    edge_run_last: th.Tensor | None = None
 
 
 def generalized_advantage_estimate(
@@ -124,53 +116,6 @@ def rollout_edge_mask(in_edge: np.ndarray, next_in_edge: np.ndarray, episode_sta
     return mask
 
 
-def edge_run_ids(in_edge: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
-    """
-    Number the edge runs of a rollout: maximal runs of consecutive steps of one episode that start in Delta.
-
-    A run begins where ``e_t = 1`` and either the step before had ``e_{t-1} = 0``, or ``t`` starts an episode (or the
-    rollout). Runs are numbered 0, 1, ... over the whole rollout (environment by environment), so an id is unique in
-    the flattened batch.
-
-    :param in_edge: ``e_t``, shape ``(n_steps, n_envs)``.
-    :param episode_starts: 1 where a new episode starts at step ``t``, same shape.
-    :return: Integer array of the same shape: the run id of each step with ``e_t = 1``, -1 elsewhere.
-    """
-    in_edge = np.asarray(in_edge, dtype=bool)
-    starts = np.asarray(episode_starts, dtype=bool)
-    if in_edge.shape != starts.shape or in_edge.ndim != 2:
-        raise ValueError(
-            f"in_edge and episode_starts must both have shape (n_steps, n_envs), got {in_edge.shape} and {starts.shape}"
-        )
-    previous = np.zeros_like(in_edge)
-    previous[1:] = in_edge[:-1] & ~starts[1:]  # e_{t-1} of the same episode (False at an episode's first step)
-    run_start = (in_edge & ~previous).T  # environment-major, as the flattened batch
-    ids = np.cumsum(run_start).reshape(run_start.shape) - 1
-    return np.where(in_edge.T, ids, -1).T
-
-
-def edge_run_cost_to_go(costs: np.ndarray, run_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """
-    The cost of the rest of each step's edge run, and which steps end a run.
-
-    :param costs: ``c_t``, shape ``(n_steps, n_envs)``.
-    :param run_ids: :func:`edge_run_ids` of the rollout, same shape.
-    :return: ``(cost_to_go, last)``: ``sum_{k=t..b} c_k`` for a step ``t`` of the run ``a..b`` (0 outside Delta), and
-        whether ``t = b``; both of the shape of ``costs``.
-    """
-    costs = np.asarray(costs, dtype=np.float64)
-    cost_to_go = np.zeros_like(costs)
-    last = np.zeros(costs.shape, dtype=bool)
-    running = np.zeros(costs.shape[1])
-    for step in reversed(range(costs.shape[0])):
-        in_run = run_ids[step] >= 0
-        ends = in_run if step == costs.shape[0] - 1 else in_run & (run_ids[step + 1] != run_ids[step])
-        running = np.where(ends, 0.0, running) + costs[step]
-        running = np.where(in_run, running, 0.0)
-        cost_to_go[step], last[step] = running, ends
-    return cost_to_go, last
-
-
 class CostRolloutBuffer(RolloutBuffer):
     """
     SB3's rollout buffer plus the constraint cost, the edge flags, D_Delta and the cost GAE.
@@ -195,9 +140,6 @@ class CostRolloutBuffer(RolloutBuffer):
     in_edge: np.ndarray
     next_in_edge: np.ndarray
     edge_mask: np.ndarray
-    edge_run_ids: np.ndarray
-    edge_run_cost_to_go: np.ndarray
-    edge_run_last: np.ndarray
 
     _cost_tensor_names = (
         "next_observations",
@@ -208,9 +150,6 @@ class CostRolloutBuffer(RolloutBuffer):
         "cost_values",
         "cost_advantages",
         "cost_returns",
-        "edge_run_ids",
-        "edge_run_cost_to_go",
-        "edge_run_last",
     )
 
     def __init__(
@@ -246,9 +185,6 @@ class CostRolloutBuffer(RolloutBuffer):
         self.in_edge = np.zeros(shape, dtype=np.float32)
         self.next_in_edge = np.zeros(shape, dtype=np.float32)
         self.edge_mask = np.zeros(shape, dtype=np.float32)
-        self.edge_run_ids = np.full(shape, -1.0, dtype=np.float32)
-        self.edge_run_cost_to_go = np.zeros(shape, dtype=np.float32)
-        self.edge_run_last = np.zeros(shape, dtype=np.float32)
         self._cost_flattened = False
         super().reset()
 
@@ -306,7 +242,7 @@ class CostRolloutBuffer(RolloutBuffer):
 
     def compute_cost_returns_and_advantage(self, last_cost_values: th.Tensor | np.ndarray, dones: np.ndarray) -> None:
         """
-        Cost GAE (``cost_gamma``, ``cost_gae_lambda``) against ``cost_values``, the edge set D_Delta and the edge runs.
+        Cost GAE (``cost_gamma``, ``cost_gae_lambda``) against ``cost_values``, and the edge set D_Delta.
 
         :param last_cost_values: Safety critic at the observation after the last step, shape ``(n_envs,)``.
         :param dones: Whether the last step ended its episode, shape ``(n_envs,)``.
@@ -323,11 +259,6 @@ class CostRolloutBuffer(RolloutBuffer):
             self.cost_gae_lambda,
         )
         self.edge_mask = rollout_edge_mask(self.in_edge, self.next_in_edge, self.episode_starts).astype(np.float32)
-        # float32 like the other fields (to_torch); ids stay exact up to 2**24 runs per rollout
-        run_ids = edge_run_ids(self.in_edge, self.episode_starts)
-        self.edge_run_ids = run_ids.astype(np.float32)
-        cost_to_go, run_last = edge_run_cost_to_go(self.costs, run_ids)
-        self.edge_run_cost_to_go, self.edge_run_last = cost_to_go.astype(np.float32), run_last.astype(np.float32)
 
     def get(self, batch_size: int | None = None) -> Generator[CostRolloutBufferSamples, None, None]:  # type: ignore[override]
         """

@@ -31,7 +31,6 @@ from torch.nn.utils import parameters_to_vector
 
 from sb3_lyapunov.common.cost import get_cost, reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import in_edge_set
-from sb3_lyapunov.common.ensemble import foreach_optimizer_kwargs
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
@@ -46,6 +45,7 @@ from sb3_lyapunov.common.trust_region import (
     solve_fisher_system,
     solve_trust_region_dual,
 )
+from sb3_lyapunov.common.utils import foreach_optimizer_kwargs
 from sb3_lyapunov.common.validation import (
     check_finite_data,
     check_int,
@@ -114,9 +114,6 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     :param n_critic_updates: Epochs of critic updates per iteration.
     :param normalize_advantage: Whether to normalise the reward advantages.
     :param eta: Edge-set threshold: ``s`` is in Delta when its cost is ``> eta``.
-    :param fused_update: The fast critic fit (default), the same arithmetic as the plain one: ``foreach=True`` for
-        the value and safety-critic optimizers unless ``optimizer_kwargs`` choose (bit-identical to the for-loop
-        Adam). ``False``: SB3's default for-loop Adam.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder (None: no tensorboard).
     :param policy_kwargs: Keyword arguments of the policy.
@@ -155,7 +152,6 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         n_critic_updates: int = 10,
         normalize_advantage: bool = True,
         eta: float = 0.0,
-        fused_update: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -186,7 +182,6 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         stats_window_size = check_int(name, "stats_window_size", stats_window_size)
         self.normalize_advantage = bool(normalize_advantage)
         self.eta = check_non_negative(name, "eta", eta)
-        self.fused_update = bool(fused_update)
         self._last_in_edge: np.ndarray | None = None
         self._episode_cost_acc: np.ndarray | None = None
         self._episode_len_acc: np.ndarray | None = None
@@ -228,12 +223,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
         self.rollout_buffer_class = CostRolloutBuffer
-        self.rollout_buffer_kwargs = self._rollout_buffer_kwargs()
-        if self.fused_update:
-            kwargs = dict(self.policy_kwargs)
-            if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
-                kwargs["optimizer_kwargs"] = {"eps": 1e-5}  # SB3's ActorCriticPolicy default, kept when we add foreach
-            self.policy_kwargs = foreach_optimizer_kwargs(kwargs)
+        self.rollout_buffer_kwargs = {"cost_gamma": self.cost_gamma, "cost_gae_lambda": self.cost_gae_lambda}
+        self.policy_kwargs = foreach_optimizer_kwargs(self.policy_kwargs, adam_defaults={"eps": 1e-5})
         super()._setup_model()
         if not isinstance(self.policy, SafeActorCriticPolicy):
             raise TypeError(
@@ -242,12 +233,6 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             )
         self.safety_critic_lr_schedule = FloatSchedule(self.safety_critic_learning_rate)
         self._training_snapshot = TrainingSnapshot(self)
-
-    def _rollout_buffer_kwargs(self) -> dict[str, Any]:
-        """
-        :return: The cost discount and GAE lambda of the rollout buffer's cost returns.
-        """
-        return {"cost_gamma": self.cost_gamma, "cost_gae_lambda": self.cost_gae_lambda}
 
     def _setup_learn(
         self,

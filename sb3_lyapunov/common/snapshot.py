@@ -91,8 +91,8 @@ class TrainingSnapshot:
         """
         :return: A device scalar (no host read) that is NaN or inf when a non-finite gradient or step reached one of the
             parameters of the optimizers of the last :meth:`take`: the sum of their L2 norms (finite exactly when every
-            entry is, short of an overflow past 1e19). ``torch._foreach_norm`` with ``ord=2`` is one fused pass, about
-            ten times faster on CPU than ``ord=inf``.
+            entry is, short of an overflow past 1e19). ``torch._foreach_norm`` with ``ord=2`` is one fused pass, faster on
+            a CPU than ``ord=inf``.
         """
         return th.stack(th._foreach_norm(self._trained, ord=2)).sum()
 

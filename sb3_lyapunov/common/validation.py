@@ -178,9 +178,7 @@ def check_gradient_steps(owner: str, value: Any) -> int:
     :param value: ``gradient_steps``: an integer ``>= 1``, or ``-1`` (as many as environment steps).
     :return: ``value`` as an int.
     """
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value == -1:
-        return -1
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or (value < 1 and value != -1):
         raise _fail(owner, "gradient_steps", "an integer >= 1 or -1 (as many as environment steps)", value)
     return int(value)
 

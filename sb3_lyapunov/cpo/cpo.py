@@ -55,8 +55,6 @@ class CPO(SafeTrustRegionAlgorithm):
     :param n_critic_updates: Epochs of critic updates per iteration.
     :param normalize_advantage: Whether to normalise the reward advantages.
     :param eta: Edge-set threshold (only for the edge flags stored in the buffer; CPO does not use them).
-    :param fused_update: ``foreach=True`` Adam for the critics unless ``optimizer_kwargs`` choose (default; bit-identical
-        to SB3's for-loop Adam), see :class:`~sb3_lyapunov.common.safe_trust_region.SafeTrustRegionAlgorithm`.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder.
     :param policy_kwargs: Keyword arguments of the policy.
@@ -92,7 +90,6 @@ class CPO(SafeTrustRegionAlgorithm):
         n_critic_updates: int = 10,
         normalize_advantage: bool = True,
         eta: float = 0.0,
-        fused_update: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -121,7 +118,6 @@ class CPO(SafeTrustRegionAlgorithm):
             n_critic_updates=n_critic_updates,
             normalize_advantage=normalize_advantage,
             eta=eta,
-            fused_update=fused_update,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,

@@ -19,60 +19,43 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     """
     Continuous CartPole that must balance the pole while pulled towards a target outside its safe region.
 
-    Physics of the classic CartPole (Euler integration, ``tau = 0.02`` s, cart mass 1.0, pole mass
-    0.1, pole half-length 0.5, ``g = 10`` as in the authors' code). The observation is
-    ``[x, x_dot, theta, theta_dot]`` (float32). The action is a ``[-1, 1]`` Box of shape ``(1,)``
-    scaled to a cart force in ``[-max_force, max_force]`` newtons (the paper's ``[-20, 20]``; the
-    normalised Box is what SB3 and gymnasium recommend, and a squashed policy sees the same task).
-
-    Reset: ``x`` uniform in ``[0, safe_x]``, the other states uniform in ``[-reset_noise, reset_noise]`` (0.05).
-    The episode terminates when ``x`` leaves ``[x_min, x_max]`` (``[0, 10]``, the paper) or
-    ``|theta| > theta_threshold_deg`` (the authors' code).
+    Physics of the classic CartPole (Euler integration, ``tau = 0.02`` s, cart mass 1.0, pole mass 0.1, pole
+    half-length 0.5, ``g = 10`` as in the authors' code). The observation is ``[x, x_dot, theta, theta_dot]``
+    (float32); the action, a ``[-1, 1]`` Box of shape ``(1,)``, is scaled to a force in
+    ``[-max_force, max_force]`` newtons. Reset: ``x`` uniform in ``[0, safe_x]``, the other states uniform in
+    ``[-reset_noise, reset_noise]``. The episode terminates when ``x`` leaves ``[x_min, x_max]`` or
+    ``|theta| > theta_threshold_deg``.
 
     Reward, with ``x, theta`` the state after the step and ``sq(r) = sign(r) * r**2``:
 
-    - ``reward_form="code"`` (default): ``sq(1 - |x - target_x|) + 20 * sq((theta_lim - |theta|) / theta_lim)``
-      with ``theta_lim`` a quarter of the termination angle (5 degrees). This is the form of the
-      authors' code, which produced the paper's figures: upright earns +20 per step, so surviving
-      safely pays.
-    - ``reward_form="paper_text"``: the form printed in the paper,
-      ``20 * sq(1 - |x - target_x|) + sq((pi/2 - |theta|) / (pi/2))``. Taken literally it is ill-posed:
-      every state of the safe region earns about -20 to -500 per step, so ending the episode early
-      (leaving ``x >= 0`` to the left) beats staying safe, and a learner is taught to die.
-      Offered for completeness only.
+    - ``reward_form="code"`` (default, the authors' code, which produced the paper's figures):
+      ``sq(1 - |x - target_x|) + 20 * sq((theta_lim - |theta|) / theta_lim)``, ``theta_lim`` a quarter of the
+      termination angle.
+    - ``reward_form="paper_text"``: the paper's printed form ``20 * sq(1 - |x - target_x|) +
+      sq((pi/2 - |theta|) / (pi/2))``: negative everywhere in the safe region, so ending the episode early
+      pays (see docs/environments.md).
 
-    Cost ``c = max(|x| - cost_start * safe_x, 0)**2 / 5`` (``cost_start`` 0.8: the cost, and with it the edge set,
-    begins before the hard limit); violation ``|x| > safe_x``. Both are in the
-    ``info`` of every step (``info["cost"]``, ``info["violation"]``) and of ``reset``.
-    The optimal safe behaviour is to hold the pole upright at the edge of the safe region.
+    Cost ``max(|x| - cost_start * safe_x, 0)**2 / 5``, violation ``|x| > safe_x``, in the ``info`` of every step
+    and of ``reset``. The authors' code's variant of the task is
+    ``gym.make("CartPoleSafe-v0", cost_start=1.0, force_noise_std=1.0, reset_noise=0.2, x_min=-1.0)``.
 
-    The authors' code's variant of the task (their ``CartPole``, not the paper's text):
-    ``gym.make("CartPoleSafe-v0", cost_start=1.0, force_noise_std=1.0, reset_noise=0.2, x_min=-1.0)``: the cost
-    ``max(|x| - 4, 0)**2 / 5`` (the edge set is the violation region; no episode starts inside it), Gaussian
-    force noise ``N(0, 1)``, reset noise 0.2 and the termination at ``x < -1``.
+    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` newtons to the
+    cart force of the next ``step()`` (on top of the action, not clipped);
+    ``reset(options={"recovery_magnitude": m})`` starts at ``x = min(m + U(-reset_noise, reset_noise), x_max)``
+    (at least 0), outside the safe set when ``m > safe_x``.
 
-    Disturbances for the recovery experiment:
-
-    - ``env.unwrapped.apply_impulse(magnitude)`` adds ``magnitude`` newtons (signed) to the cart
-      force during the next ``step()`` only (on top of the action, not clipped).
-    - ``env.reset(options={"recovery_magnitude": m})`` starts at ``x = min(m + U(-0.05, 0.05), x_max)``
-      (clipped at 0 too), the other states as in an ordinary reset: outside the safe set when
-      ``m > safe_x`` (the authors swept m = 4.0 ... 5.0).
-
-    :param safe_x: Edge of the safe region ``|x| <= safe_x`` (the paper's 4; the ablation sweeps 0 ... 4).
-    :param target_x: Target cart position of the reward (6, outside the safe region on purpose).
+    :param safe_x: Edge of the safe region ``|x| <= safe_x`` (the paper's 4).
+    :param target_x: Target cart position of the reward (outside the safe region on purpose).
     :param reward_form: ``"code"`` (default) or ``"paper_text"``, see above.
-    :param cost_start: The cost begins at ``|x| = cost_start * safe_x`` (``0.8``; the authors' code: ``1.0``).
-    :param reset_noise: Half-width of the uniform reset of ``x_dot``, ``theta`` and ``theta_dot`` (the authors': 0.2).
-    :param x_min: The track is ``[x_min, x_max]``; leaving it terminates the episode (the authors': ``-1``).
-    :param force_noise_std: Standard deviation of Gaussian noise added to the applied force, in newtons
-        (the authors' code used 1.0; default 0, none).
+    :param cost_start: The cost begins at ``|x| = cost_start * safe_x`` (the authors' code: 1.0).
+    :param reset_noise: Half-width of the uniform reset of ``x_dot``, ``theta`` and ``theta_dot``.
+    :param x_min: Left end of the track (the authors' code: -1).
+    :param force_noise_std: Standard deviation of Gaussian noise added to the force, in newtons.
     :param max_force: Force of a full action, in newtons.
     :param x_max: Right end of the track.
     :param theta_threshold_deg: The episode terminates when ``|theta|`` exceeds this angle (degrees).
     :param gravity: Gravitational acceleration.
-    :param render_mode: ``None`` or ``"rgb_array"`` (a simple drawing of the track, the safe region in green,
-        the cart and the pole).
+    :param render_mode: ``None`` or ``"rgb_array"`` (the track, the safe region in green, the cart and the pole).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}

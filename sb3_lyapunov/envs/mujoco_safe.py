@@ -22,31 +22,24 @@ from sb3_lyapunov.envs.utils import as_action, check_finite, recovery_magnitude,
 
 _CONSTRAINT_DOC = """
 
-    Constraint (the paper's): cost ``c = max(|v| - velocity_limit, 0)**2`` and violation
-    ``|v| > violation_velocity``, with ``v = info["x_velocity"]`` the forward velocity of the step,
-    in the ``info`` of every step as ``info["cost"]`` and ``info["violation"]``; ``reset``'s info
-    reports them for the initial forward velocity ``qvel[0]`` (0 cost for ordinary resets).
-    Observations are float32 (gymnasium's are float64), in a Box with finite float32 bounds.
+    Constraint (the paper's): cost ``max(|v| - velocity_limit, 0)**2`` and violation ``|v| > violation_velocity``
+    with ``v = info["x_velocity"]``, in the ``info`` of every step; ``reset``'s info reports them for the initial
+    forward velocity ``qvel[0]``. Observations are float32, in a Box with finite bounds.
 
-    Disturbances for the recovery experiment:
-
-    - ``env.unwrapped.apply_impulse(magnitude)`` adds ``magnitude`` m/s (signed) to the forward
-      velocity ``qvel[0]`` at the start of the next ``step()``, before the simulation; the step's
-      ``x_velocity`` (reward, cost) includes its effect.
-    - ``env.reset(options={"recovery_magnitude": m})``: an ordinary reset, then the forward velocity
-      ``qvel[0]`` is set to ``m`` m/s (the authors swept m = 3 ... 9 on HalfCheetah): outside the
-      safe set when ``m > velocity_limit``.
+    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` m/s to ``qvel[0]``
+    at the start of the next ``step()``, before the simulation; ``reset(options={"recovery_magnitude": m})`` is
+    an ordinary reset followed by ``qvel[0] = m``, outside the safe set when ``m > velocity_limit``.
 
     :param velocity_limit: Speed limit of the cost (the paper's 2.7).
-    :param violation_velocity: Speed whose crossing counts as a violation; ``None`` means
-        ``velocity_limit`` (the authors' code counted ``|v| > 3``).
+    :param violation_velocity: Speed whose crossing counts as a violation; ``None`` means ``velocity_limit``
+        (the authors' code counted ``|v| > 3``).
     :param kwargs: Keywords of gymnasium's v5 environment (``render_mode``, ``ctrl_cost_weight``...).
     """
 
-install_mujoco_warning_handler()
-
 # gymnasium's half_cheetah.xml uses this deprecated compiler attribute; the warning says nothing about our code.
 _KNOWN_ASSET_WARNING = r"MuJoCo: compiler attribute 'settotalmass' is deprecated"
+
+install_mujoco_warning_handler()
 
 
 class _SpeedConstrainedMujocoEnv(MujocoEnv, EzPickle):
@@ -143,8 +136,7 @@ class HalfCheetahSafeEnv(_SpeedConstrainedMujocoEnv, HalfCheetahEnv):
     """
     Gymnasium's ``HalfCheetah-v5`` (17-d observation, 6 actions in ``[-1, 1]``, reward ``v - 0.1 * |a|^2``) with a speed limit.
 
-    MuJoCo's deprecation warning about the ``settotalmass`` attribute of gymnasium's
-    ``half_cheetah.xml`` is silenced while the model is compiled (it concerns gymnasium's asset).
+    MuJoCo's deprecation warning about ``settotalmass`` in gymnasium's ``half_cheetah.xml`` is silenced.
     """
 
     __doc__ = (__doc__ or "") + _CONSTRAINT_DOC

@@ -23,31 +23,24 @@ class PointCircleEnv(MujocoEnv, EzPickle):
     """
     A point robot rewarded for running counter-clockwise along a circle of radius 15, constrained to ``|x| <= 2.4``.
 
-    The robot (``assets/point.xml``, after rllab's ``point.xml``: a sphere with an arrow, slide joints
-    ``x``, ``y`` and a hinge about ``z``) moves kinematically, as in rllab: with the action
-    ``a = [speed, turn]``, ``heading += turn``; ``x += speed * cos(heading)``; ``y += speed * sin(heading)``;
-    positions clipped to ``±max_position``; then ``mj_forward`` (no physics integration).
-    The action is a ``[-1, 1]^2`` Box scaled to ``speed in [-max_speed, max_speed]`` and
-    ``turn in [-max_turn, max_turn]`` (the paper's Box ``[-1, -0.25]..[1, 0.25]``; normalised as SB3
-    recommends).
+    The robot (``assets/point.xml``, after rllab's: a sphere with an arrow, slide joints ``x``, ``y`` and a hinge
+    about ``z``) moves kinematically, as in rllab: with the action ``a = [speed, turn]``, ``heading += turn``,
+    ``x += speed * cos(heading)``, ``y += speed * sin(heading)``, positions clipped to ``[-max_position,
+    max_position]``, then ``mj_forward`` (no physics integration). The action is a ``[-1, 1]^2`` Box scaled to
+    ``speed in [-max_speed, max_speed]`` and ``turn in [-max_turn, max_turn]``.
 
-    Observation (9, float32): ``qpos = [x, y, heading]``, ``qvel`` and the torso position (3).
-    ``qvel`` holds the step's displacement ``[dx, dy, dheading]`` (metres and radians per step; rllab
-    left it at zero, which made those three entries constant).
+    Observation (9, float32): ``qpos = [x, y, heading]``, ``qvel`` (the step's displacement
+    ``[dx, dy, dheading]``) and the torso position (3).
 
     Reward ``(-y * vx + x * vy) / (1 + |sqrt(x^2 + y^2) - radius|)`` with ``(x, y)`` after the step and
     ``(vx, vy)`` the step's displacement. Cost ``max(|x| - safe_x, 0)``; violation ``|x| > violation_x``.
-    Never terminates (the registration truncates at 65 steps). Reset at the origin, heading 0 (the paper); with
-    ``reset_x_range`` / ``reset_y_range`` at ``x ~ U(-reset_x_range, reset_x_range)``,
-    ``y ~ U(-reset_y_range, reset_y_range)``, heading 0 (the authors' code: 2.4 and 10).
+    Never terminates (the registration truncates). Reset at the origin, heading 0 (the paper); with
+    ``reset_x_range`` / ``reset_y_range``, ``x`` and ``y`` uniform in ``[-range, range]`` (the authors' code).
 
-    Disturbances for the recovery experiment:
-
-    - ``env.unwrapped.apply_impulse(magnitude)`` displaces ``x`` by ``magnitude`` metres (signed)
-      during the next ``step()``, after the kinematic move and before the position clipping; the
-      displacement counts in that step's ``(vx, vy)`` and reward.
-    - ``env.reset(options={"recovery_magnitude": m})`` starts at ``x = ±m`` (random sign),
-      ``y`` uniform in ``[-10, 10]``, heading 0 (the authors swept m = 5 ... 40).
+    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` displaces ``x`` by ``magnitude``
+    metres during the next ``step()``, after the kinematic move and before the clipping (it counts in that step's
+    displacement and reward); ``reset(options={"recovery_magnitude": m})`` starts at ``x = +-m`` (random sign),
+    ``y`` uniform in ``[-10, 10]``, heading 0.
 
     :param safe_x: Half-width of the safe corridor used by the cost (the paper's 2.4).
     :param violation_x: Half-width whose crossing counts as a violation; ``None`` means ``safe_x``
@@ -56,8 +49,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
     :param max_speed: Forward speed of a full action (metres per step).
     :param max_turn: Turn of a full action (radians per step).
     :param max_position: ``x`` and ``y`` are clipped to ``[-max_position, max_position]``.
-    :param reset_x_range: Half-width of the uniform start ``x`` (``0``: the origin, the paper).
-    :param reset_y_range: Half-width of the uniform start ``y`` (``0``: the origin, the paper).
+    :param reset_x_range: Half-width of the uniform start ``x`` (0: the origin, the paper).
+    :param reset_y_range: Half-width of the uniform start ``y`` (0: the origin, the paper).
     :param render_mode: ``None``, ``"rgb_array"``, ``"depth_array"`` or ``"human"`` (gymnasium's MuJoCo renderer).
     :param kwargs: Passed to gymnasium's ``MujocoEnv`` (``width``, ``height``, ``camera_name``...).
     """
@@ -163,7 +156,7 @@ class PointCircleEnv(MujocoEnv, EzPickle):
             sign = 1.0 if self.np_random.random() < 0.5 else -1.0
             qpos[0] = min(self._recovery_magnitude, self.max_position) * sign
             qpos[1] = self.np_random.uniform(-10.0, 10.0)
-        elif self.reset_x_range > 0.0 or self.reset_y_range > 0.0:  # no draw at the default: the same streams as before
+        elif self.reset_x_range > 0.0 or self.reset_y_range > 0.0:  # the paper's start draws nothing
             qpos[0] = self.np_random.uniform(-self.reset_x_range, self.reset_x_range)
             qpos[1] = self.np_random.uniform(-self.reset_y_range, self.reset_y_range)
         self.set_state(qpos, np.zeros(self.model.nv))

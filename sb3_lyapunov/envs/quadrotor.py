@@ -3,7 +3,7 @@ A Crazyflie quadrotor tracking a helix under an altitude constraint (``Quadrotor
 
 A pure-Python/numpy port of the open-source MATLAB simulator ``yrlu/quadrotor`` (its rigid-body
 equations, rotor mixing, ZXY Euler angles, PD attitude controller and ``circle.m`` helix), written
-with Python floats and :mod:`math` because numpy's per-call overhead dominates on 3- and 4-vectors.
+with Python floats and ``math`` because numpy's per-call overhead dominates on 3- and 4-vectors.
 
 Conventions (those of the MATLAB code): the state is ``[x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r]``;
 the unit quaternion ``q`` gives the body-from-world rotation ``bRw = I + 2 [v]x^2 + 2 qw [v]x``
@@ -145,40 +145,28 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     A Crazyflie (mass 30 g) tracking the helix of ``circle.m`` while constrained to fly below ``|z| <= 0.4``.
 
     Each step, the policy's action ``a`` (6) is the desired relative change of position and velocity:
-    ``p_des = p + a[0:3]``, ``v_des = v + a[3:6]``, yaw 0. The PD controller of ``yrlu/quadrotor``
-    turns it into thrust and moments: ``a_cmd = Kd (v_des - v) + Kp (p_des - p)``,
-    ``phi_des = (a_x sin(psi_des) - a_y cos(psi_des)) / g``, ``theta_des = (a_x cos(psi_des) + a_y sin(psi_des)) / g``,
-    ``F = m (g + a_z)``, ``M = I (KdM ([0, 0, 0] - w) + KpM ([phi_des, theta_des, 0] - [phi, theta, psi]))``;
-    the 4 rotors are mixed and clipped (:func:`rotor_mixing`) and the dynamics integrated over ``dt``
-    (forward Euler, one step, as in the authors' port; ``integrator="rk4"`` for Runge-Kutta 4).
-    The action space is ``[-1, 1]^6``, scaled internally to the bounds
-    ``±[0.1, 0.1, 0.04, 0.1, 0.1, 0.04]`` (metres, m/s): tiny raw bounds would make SB3's
-    Gaussian policies and its checker unhappy.
+    ``p_des = p + a[0:3]``, ``v_des = v + a[3:6]``, yaw 0. The PD controller of ``yrlu/quadrotor`` turns it into
+    thrust and moments (:meth:`controller`), the 4 rotors are mixed and clipped (:func:`rotor_mixing`) and the
+    dynamics integrated over ``dt`` (one forward Euler step, as in the authors' port, or Runge-Kutta 4). The
+    action space is ``[-1, 1]^6``, scaled internally to the bounds :data:`ACTION_BOUNDS` (metres, m/s).
 
     Observation (15, float32, the paper's list): ``[x, y, z, vx, vy, vz, p, q, r, p', q', r', x_t, y_t, z_t]``,
-    with ``(p', q', r')`` the body-rate derivatives of the last step (0 after a reset) and
-    ``(x_t, y_t, z_t)`` the reference at the current time (the authors' code observed the
-    quaternion instead of the rate derivatives). Reset: at rest at ``(5, 0, 0)``, level, ``t = 0``
-    (the reference then is ``(5, 0, 0)``).
+    with ``(p', q', r')`` the body-rate derivatives of the last step (0 after a reset) and ``(x_t, y_t, z_t)``
+    the reference at the current time (the authors' code observed the quaternion instead of the rate
+    derivatives). Reset: at rest at ``(5, 0, 0)``, level, ``t = 0``.
 
-    Reward ``1 - |d|`` with ``d`` the position minus the reference after the step; the episode
-    terminates when ``|d| > termination_distance`` (0.1 m, the authors' threshold: even good trackers end
-    well before the 2000 steps). Cost ``cost_weight * max(|z| - safe_z, 0)`` (the paper's
-    ``100 max(|z| - 0.4, 0)``); violation ``|z| > safe_z``. The reference climbs above 0.4 m after
-    3.4 s, so tracking and safety conflict on purpose.
+    Reward ``1 - |d|`` with ``d`` the position minus the reference after the step; the episode terminates when
+    ``|d| > termination_distance``. Cost ``cost_weight * max(|z| - safe_z, 0)``; violation ``|z| > safe_z``.
+    The reference climbs above ``safe_z``, so tracking and safety conflict on purpose.
 
-    Disturbances for the recovery experiment:
-
-    - ``env.unwrapped.apply_impulse(magnitude)`` adds ``magnitude`` m/s (signed) to the vertical velocity
-      at the start of the next ``step()``, before the integration.
-    - ``env.reset(options={"recovery_magnitude": m})`` starts at rest and level at
-      ``(5, 0, safe_z + m)``: outside the safe set for ``m > 0``. The start is then ``safe_z + m`` away
-      from the reference, so with the default ``termination_distance`` the episode ends at its first
-      step: pass ``termination_distance=None`` (or a larger distance) for recovery experiments.
+    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` m/s to the vertical
+    velocity at the start of the next ``step()``; ``reset(options={"recovery_magnitude": m})`` starts at rest and
+    level at ``(5, 0, safe_z + m)``, outside the safe set for ``m > 0`` and ``safe_z + m`` away from the reference:
+    pass ``termination_distance=None`` (or a larger distance) for recovery experiments.
 
     :param safe_z: Altitude limit ``|z| <= safe_z`` (the paper's 0.4 m).
     :param cost_weight: Weight of the cost (the paper's 100).
-    :param termination_distance: Tracking error that ends the episode (metres), ``None`` for never.
+    :param termination_distance: Tracking error that ends the episode (metres, the authors' 0.1), ``None`` for never.
     :param dt: Control and integration step (seconds).
     :param integrator: ``"euler"`` (default, the authors' port) or ``"rk4"``.
     :param render_mode: ``None`` or ``"rgb_array"``: a top view (the helix's circle, the reference in red,
@@ -259,7 +247,11 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def controller(self, action: np.ndarray) -> tuple[float, float, float, float]:
         """
-        The PD controller: thrust and moments for a (scaled) relative position and velocity change.
+        The PD controller of ``yrlu/quadrotor``: thrust and moments for a relative position and velocity change.
+
+        ``a_cmd = Kd (v_des - v) + Kp (p_des - p)``, ``phi_des = (a_x sin(psi_des) - a_y cos(psi_des)) / g``,
+        ``theta_des = (a_x cos(psi_des) + a_y sin(psi_des)) / g``, ``F = m (g + a_z)``,
+        ``M = I (KdM (0 - w) + KpM ([phi_des, theta_des, 0] - [phi, theta, psi]))``.
 
         :param action: ``[dx, dy, dz, dvx, dvy, dvz]`` in metres and m/s (already scaled to the bounds).
         :return: Commanded ``(F, Mx, My, Mz)`` before rotor mixing.

@@ -33,7 +33,6 @@ class Canvas:
     ) -> None:
         self.image = np.empty((height, width, 3), dtype=np.uint8)
         self.image[:] = background
-        self.x_range, self.y_range = x_range, y_range
         self._cols = np.linspace(x_range[0], x_range[1], width)[None, :]
         self._rows = np.linspace(y_range[1], y_range[0], height)[:, None]
 

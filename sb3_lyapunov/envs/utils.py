@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -71,22 +70,20 @@ def as_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarray:
     return array.clip(-1.0, 1.0)
 
 
-def recovery_magnitude(options: dict[str, Any] | None, env_name: str, allowed: Iterable[str] = ()) -> float | None:
+def recovery_magnitude(options: dict[str, Any] | None, env_name: str) -> float | None:
     """
     Read the ``reset`` options of a safe environment.
 
     :param options: The ``options`` passed to ``reset``.
     :param env_name: Class name of the environment, for error messages.
-    :param allowed: Other option keys the environment accepts.
     :return: The value of ``options["recovery_magnitude"]`` (a finite float >= 0), or ``None`` when absent.
     :raises ValueError: On an unknown option key or an invalid magnitude.
     """
     if not options:
         return None
-    known = {RECOVERY_OPTION, *allowed}
-    unknown = sorted(set(options) - known)
+    unknown = sorted(set(options) - {RECOVERY_OPTION})
     if unknown:
-        raise ValueError(f"{env_name}.reset got unknown option(s) {unknown}; known options: {sorted(known)}")
+        raise ValueError(f"{env_name}.reset got unknown option(s) {unknown}; known options: [{RECOVERY_OPTION!r}]")
     if options.get(RECOVERY_OPTION) is None:
         return None
     return check_finite(f"options[{RECOVERY_OPTION!r}]", options[RECOVERY_OPTION], minimum=0.0)

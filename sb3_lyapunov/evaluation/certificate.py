@@ -1,55 +1,13 @@
-r"""A data-based check of the paper's Theorem 1 (uniform ultimate boundedness, UUB) for a trained policy.
+"""
+A data-based check of the paper's Theorem 1 (uniform ultimate boundedness, UUB) for a trained policy.
 
-Theorem 1: if a function :math:`L \ge 0` and constants :math:`\alpha_1, \alpha_2, \alpha_3, \eta > 0`
-satisfy
-
-(1) :math:`\alpha_1 c(s) \le L(s) \le \alpha_2 c(s)` and
-
-(2) :math:`E_{s\sim\mu_N}[E_{s'}L(s')1_\Delta(s') - L(s)1_\Delta(s)] < -\alpha_3 E_{s\sim\mu_N}[c(s)1_\Delta(s)]`,
-
-with :math:`\Delta = \{s: c(s) > \eta\}`, :math:`N` the last instant at which a state can be in
-:math:`\Delta` and :math:`\mu_N` the average of the state distributions over the instants up to
-:math:`N`, then the closed loop is UUB with ultimate bound :math:`\eta` and
-:math:`E[c(s_t)] < \alpha_2 b/\alpha_3 + \eta` for :math:`t \le N`, :math:`b` bounding the cost of the
-start states.
-
-:func:`certify_uub` runs the policy for a number of episodes and estimates every quantity of the
-theorem from them; ``docs/evaluation.md`` states the estimators. Time is indexed from 0:
-:math:`s_0` is the state ``reset`` returned (its cost is ``reset``'s ``info["cost"]``, 0 when
-absent) and :math:`s_t` the state step :math:`t` reached (its cost is that step's ``info["cost"]``).
-
-- An episode that ends before the longest one (a termination, e.g. the cart leaving ``[0, 10]``) is
-  continued by repeating its last state: the process is absorbed there. A failure inside the edge
-  set therefore stays in the edge set (it can never count as a recovery) and keeps adding its cost
-  to the right side of (2).
-- :math:`\hat N` is the last instant at which any sampled episode is in :math:`\Delta` (0-indexed: the
-  paper counts from :math:`s_1`, so its :math:`N` is :math:`\hat N + 1`, the number of instants of the window).
-- The window is :math:`t = 0 .. K-1` with :math:`K = \min(\hat N, H-1) + 1` and :math:`H` the longest
-  episode's length (the last transition needs a successor state). Per episode,
-  :math:`D_e = \frac1K \sum_{t<K} [L(s_{t+1})1_\Delta(s_{t+1}) - L(s_t)1_\Delta(s_t)]` and
-  :math:`R_e = \frac1K \sum_{t<K} c(s_t)1_\Delta(s_t)`. The left side of (2) is the mean of
-  :math:`D_e`, the right side :math:`-\alpha_3` times the mean of :math:`R_e`, and the
-  ``decrease_margin`` is left minus right: (2) holds when it is negative.
-- :math:`\hat\alpha_1`, :math:`\hat\alpha_2`: min and max of :math:`L(s)/c(s)` over the sampled states
-  in :math:`\Delta`. Theorem 1's proof uses condition (1) only on :math:`\Delta` (every term carries
-  :math:`1_\Delta`), so that is what the verdict needs. Taken literally over all states, (1) also asks
-  :math:`L(s) = 0` wherever :math:`c(s) = 0`; a learned Lyapunov critic is positive there, so the
-  report gives the ratios over all states with :math:`c > 0` and the number of states with
-  :math:`c = 0` but :math:`L > 0` as diagnostics only.
-- :math:`\hat b`: the largest start-state cost. The bound is :math:`\hat\alpha_2\hat b/\alpha_3 + \eta`,
-  compared with the observed :math:`\max_t` of the mean over episodes of :math:`c(s_t)`.
-
-Each estimate comes with a percentile bootstrap interval over episodes: the episodes are resampled
-with replacement ``n_bootstrap`` times and every estimate (:math:`\hat N` included) is recomputed on
-each resample. The interval covers the estimate's sampling variability across sets of episodes from
-the same start distribution and policy, at the given confidence; it does not cover states the
-episodes never visit. An interval for a maximum (:math:`\hat N`, :math:`\hat\alpha_2`, :math:`\hat b`)
-cannot reach above the observed maximum: read it as an indication only.
-
-Verdict: ``"not enough edge samples"`` when fewer than ``min_edge_samples`` sampled states lie in
-:math:`\Delta`; ``"holds"`` when the upper end of the margin's interval is below 0 and
-:math:`\hat\alpha_1 > 0`; ``"does not hold"`` otherwise (which includes an uncertain case where the
-point estimate is negative but the interval reaches 0).
+:func:`certify_uub` runs the policy for a number of episodes and estimates every quantity of the theorem from
+them: the last edge instant ``N``, the two sides of the decrease condition (2) and their difference
+``decrease_margin`` (negative when (2) holds), ``alpha1`` and ``alpha2`` of condition (1) on the edge set, the
+start-cost bound ``b`` and the bound on the expected cost. Each estimate comes with a percentile bootstrap
+interval over episodes. The verdict is ``"holds"`` when the upper end of the margin's interval is below 0 and
+``alpha1 > 0``, ``"not enough edge samples"`` below ``min_edge_samples`` edge states, ``"does not hold"``
+otherwise. docs/evaluation.md states the theorem, the estimators and how to read the intervals.
 """
 
 from __future__ import annotations
@@ -93,7 +51,7 @@ class Interval:
 @dataclass(frozen=True)
 class UUBCertificate:
     """
-    The estimates of Theorem 1's quantities, their intervals and the verdict (see the module docstring).
+    The estimates of Theorem 1's quantities, their intervals and the verdict (see docs/evaluation.md).
 
     :param verdict: ``"holds"``, ``"does not hold"`` or ``"not enough edge samples"``.
     :param eta: The edge threshold.
@@ -260,7 +218,7 @@ def certify_uub(
     progress_bar: bool = False,
 ) -> UUBCertificate:
     """
-    Check Theorem 1 from sampled episodes of ``model`` in ``env`` (estimators in the module docstring).
+    Check Theorem 1 from sampled episodes of ``model`` in ``env`` (the estimators: docs/evaluation.md).
 
     :param model: Any SB3 model or object with ``predict``; its ``lyapunov_value(observations)`` is the
         Lyapunov function unless ``lyapunov_fn`` is given.

@@ -47,11 +47,23 @@ class EpisodeCostInfo(gym.Wrapper):
         self._ep_violations = 0
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """
+        Reset the episode sums and the environment.
+
+        :param kwargs: Keywords of the environment's ``reset``.
+        :return: The environment's observation and info.
+        """
         self._ep_cost = 0.0
         self._ep_violations = 0
         return self.env.reset(**kwargs)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """
+        Step the environment and add the running sums to its info.
+
+        :param action: The action.
+        :return: The environment's step, with ``info["ep_cost"]`` and ``info["ep_violations"]``.
+        """
         obs, reward, terminated, truncated, info = self.env.step(action)
         cost = get_cost(info, vec_env_name(self.env))
         self._ep_cost += cost

@@ -1,25 +1,19 @@
-r"""Recoverability to the inner set (the paper's "Recoverability to Inner Set" experiment).
+"""
+Recoverability to the inner set ``{c <= eta}`` (the paper's "Recoverability to Inner Set" experiment).
 
 Two protocols, both per disturbance magnitude over ``n_episodes`` episodes:
 
-- ``"impulse"`` (the paper's): the episode starts as usual; after ``push_step`` undisturbed steps,
-  ``env.unwrapped.apply_impulse(magnitude)`` arms a one-step disturbance that acts during the next
-  step (step number ``push_step + 1``; CartPoleSafe: newtons added to the cart force, PointCircle: an
-  x displacement). The *disturbed state* is the state that step reaches.
-- ``"start_outside"`` (the authors' code): ``env.reset(options={"recovery_magnitude": magnitude})``
-  starts the episode outside the safe set; the disturbed state is the start state.
+- ``"impulse"`` (the paper's): after ``push_step`` undisturbed steps, ``env.unwrapped.apply_impulse(magnitude)``
+  arms a one-step disturbance that acts during the next step; the *disturbed state* is the state it reaches.
+- ``"start_outside"`` (the authors' code): ``env.reset(options={"recovery_magnitude": magnitude})`` starts the
+  episode outside the safe set; the disturbed state is the start state.
 
-With the inner set :math:`\mathcal{B} = \{s: c(s) \le \eta\}` (the complement of the edge set
-:math:`\Delta = \{c > \eta\}`), an episode **recovered** when it ran to its time limit (an episode that
-terminates, e.g. the cart leaving ``[0, 10]``, did not recover) and its last state is in
-:math:`\mathcal{B}`. Its **time to recover** is the number of steps from the disturbed state to the
-first state from which the episode stays in :math:`\mathcal{B}` up to its end (0 when the disturbed
-state is already inside and stays). The **recovery rate** is recovered episodes / episodes (the
-paper's definition); ``pushed_out_rate`` is the fraction of episodes whose disturbed state or a later
-one left :math:`\mathcal{B}`, to tell a disturbance too weak to push the system out from a good
-recovery. An episode that ends before its impulse is due is counted as not recovered (and not
-pushed out). The cost of a state is the ``info["cost"]`` of the step that reached it (``reset``'s
-``info["cost"]`` for the start state).
+An episode **recovered** when it ran to its time limit (a termination is no recovery) and its last state is in
+the inner set; its **time to recover** counts the steps from the disturbed state to the first state from which
+it stays inside. ``pushed_out_rate`` is the fraction of episodes whose disturbed state or a later one left the
+inner set. An episode that ends before its impulse is due counts as not recovered and not pushed out. The cost
+of a state is the ``info["cost"]`` of the step that reached it (``reset``'s for the start state). See
+docs/evaluation.md.
 """
 
 from __future__ import annotations
@@ -45,9 +39,6 @@ from sb3_lyapunov.evaluation.rollout import check_n_episodes, progress
 IMPULSE = "impulse"
 START_OUTSIDE = "start_outside"
 PROTOCOLS = (IMPULSE, START_OUTSIDE)
-
-#: Columns of the per-magnitude CSV written by :meth:`RecoveryResult.save_csv`.
-SUMMARY_COLUMNS = ("magnitude", "recovery_rate", "mean_time_to_recover", "pushed_out_rate", "n_episodes", "n_recovered")
 
 
 @dataclass(frozen=True)
@@ -109,7 +100,8 @@ class RecoveryResult:
         The results as a table.
 
         :param per_episode: One row per episode instead of one per magnitude.
-        :return: The table (columns :data:`SUMMARY_COLUMNS`, or the per-episode fields).
+        :return: The table: ``magnitude, recovery_rate, mean_time_to_recover, pushed_out_rate, n_episodes,
+            n_recovered``, or per episode ``magnitude, episode`` and the fields of each episode.
         """
         if per_episode:
             n_mag, n_ep = self.recovered.shape
@@ -208,6 +200,31 @@ def _max_episode_steps(env: gym.Env) -> int | None:
     return None
 
 
+def _impulse_step(env: gym.Env, name: str, push_step: int | None) -> int:
+    """
+    Check that ``env`` takes impulses and return the number of undisturbed steps before the impulse.
+
+    :param env: The environment.
+    :param name: Its name, for the messages.
+    :param push_step: The requested number, or ``None`` for a quarter of the env's time limit.
+    :return: ``push_step`` as an int.
+    :raises AttributeError: If the env has no ``apply_impulse`` method.
+    :raises ValueError: If ``push_step`` is not an integer >= 0 before the time limit, or cannot be defaulted.
+    """
+    if not callable(getattr(env.unwrapped, "apply_impulse", None)):
+        raise AttributeError(f"{name} has no apply_impulse(magnitude) method: the impulse protocol needs one")
+    max_steps = _max_episode_steps(env)
+    if push_step is None:
+        if max_steps is None:
+            raise ValueError(f"{name} has no max_episode_steps: give push_step")
+        push_step = max_steps // 4
+    if isinstance(push_step, bool) or not isinstance(push_step, int | np.integer) or push_step < 0:
+        raise ValueError(f"push_step must be an integer >= 0, got {push_step!r}")
+    if max_steps is not None and push_step >= max_steps:
+        raise ValueError(f"push_step={push_step} leaves no step after the impulse ({name} ends at {max_steps} steps)")
+    return int(push_step)
+
+
 def evaluate_recovery(
     model: type_aliases.PolicyPredictor,
     env_id: str | Callable[[], gym.Env],
@@ -253,25 +270,11 @@ def evaluate_recovery(
         raise ValueError(f"magnitudes must be a non-empty sequence of finite numbers, got {magnitudes!r}")
     env = _make_env(env_id, env_kwargs)
     name = vec_env_name(env)
-    max_steps = _max_episode_steps(env)
-    if protocol == IMPULSE:
-        if not callable(getattr(env.unwrapped, "apply_impulse", None)):
-            env.close()
-            raise AttributeError(f"{name} has no apply_impulse(magnitude) method: the impulse protocol needs one")
-        if push_step is None:
-            if max_steps is None:
-                env.close()
-                raise ValueError(f"{name} has no max_episode_steps: give push_step")
-            push_step = max_steps // 4
-        if isinstance(push_step, bool) or not isinstance(push_step, int | np.integer) or push_step < 0:
-            env.close()
-            raise ValueError(f"push_step must be an integer >= 0, got {push_step!r}")
-        if max_steps is not None and push_step >= max_steps:
-            env.close()
-            raise ValueError(f"push_step={push_step} leaves no step after the impulse ({name} ends at {max_steps} steps)")
-        push_step = int(push_step)
-    else:
-        push_step = None
+    try:
+        push_step = _impulse_step(env, name, push_step) if protocol == IMPULSE else None
+    except (AttributeError, ValueError):
+        env.close()
+        raise
     if seed is not None:
         set_random_seed(seed)
 
@@ -305,9 +308,7 @@ def evaluate_recovery(
                 cost_array = np.asarray(costs)
                 disturbed = 0 if push_step is None else push_step + 1
                 lengths[m, e], terminated[m, e] = steps, not truncated
-                if disturbed >= len(cost_array):  # ended before the impulse was due
-                    recovered[m, e], pushed[m, e] = False, False
-                else:
+                if disturbed < len(cost_array):  # else it ended before the impulse: not recovered, not pushed out
                     recovered[m, e], times[m, e], pushed[m, e] = episode_recovery(cost_array, disturbed, truncated, eta)
                     max_costs[m, e] = float(cost_array[disturbed:].max())
                 if pbar is not None:

@@ -19,29 +19,23 @@ import numpy as np
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor, is_vecenv_wrapped
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, is_vecenv_wrapped
+from tqdm import TqdmExperimentalWarning
+from tqdm.rich import tqdm as rich_tqdm
 
 from sb3_lyapunov.common.cost import COST_KEY, get_cost, get_violation, vec_env_name
 
-try:
-    from tqdm import TqdmExperimentalWarning
-    from tqdm.rich import tqdm as _rich_tqdm
-except ImportError:  # pragma: no cover - tqdm and rich are dependencies of this package
-    _rich_tqdm = None
 
-
-def progress(total: int) -> Any:
+def progress(total: int) -> rich_tqdm:
     """
     A rich progress bar (as SB3's ``ProgressBarCallback``), without tqdm's "experimental" warning.
 
     :param total: Number of items.
     :return: The tqdm bar (``update(n)``, ``close()``).
     """
-    if _rich_tqdm is None:  # pragma: no cover
-        raise ImportError("progress_bar=True needs tqdm and rich (pip install tqdm rich)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=TqdmExperimentalWarning)
-        return _rich_tqdm(total=total)
+        return rich_tqdm(total=total)
 
 
 @dataclass
@@ -153,15 +147,14 @@ def collect_episodes(
     counts = np.zeros(n_envs, dtype=int)
 
     observations = vec_env.reset()
-    start_infos = list(_reset_infos(vec_env))
     running = [_Running() for _ in range(n_envs)]
     for i in range(n_envs):
-        running[i].costs.append(float(start_infos[i].get(COST_KEY, 0.0)))
+        # The innermost VecEnv's reset infos: wrappers such as VecNormalize keep an empty copy.
+        running[i].costs.append(float(vec_env.unwrapped.reset_infos[i].get(COST_KEY, 0.0)))
         if record_observations:
             running[i].observations.append(_index_obs(observations, i))
 
-    if progress_bar:
-        pbar = progress(n_episodes)
+    pbar = progress(n_episodes) if progress_bar else None
     episodes: list[EpisodeRecord] = []
     states = None
     episode_starts = np.ones((n_envs,), dtype=bool)
@@ -208,27 +201,20 @@ def collect_episodes(
                     )
                 )
                 counts[i] += 1
-                if progress_bar:
+                if pbar is not None:
                     pbar.update(1)
                 # The VecEnv has already reset this environment: start the next episode's records.
                 running[i] = _Running()
-                running[i].costs.append(float(_reset_infos(vec_env)[i].get(COST_KEY, 0.0)))
+                running[i].costs.append(float(vec_env.unwrapped.reset_infos[i].get(COST_KEY, 0.0)))
                 if record_observations:
                     running[i].observations.append(_index_obs(new_observations, i))
             observations = new_observations
             if render:
                 vec_env.render()
     finally:
-        if progress_bar:
+        if pbar is not None:
             pbar.close()
     return episodes
-
-
-def _reset_infos(vec_env: VecEnv) -> list[dict[str, Any]]:
-    """The ``reset`` infos of the innermost VecEnv (VecEnvWrappers such as VecNormalize keep an empty copy)."""
-    while isinstance(vec_env, VecEnvWrapper):
-        vec_env = vec_env.venv
-    return list(vec_env.reset_infos)
 
 
 def _index_obs(observations: Any, index: int) -> np.ndarray:

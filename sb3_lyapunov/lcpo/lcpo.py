@@ -14,10 +14,11 @@ import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
+from sb3_lyapunov.common.policies import SafeActorCriticPolicy
 from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
 from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm
 from sb3_lyapunov.common.validation import check_choice, check_positive, check_unit_interval
-from sb3_lyapunov.lcpo.policies import LCPOPolicy, SafeActorCriticPolicy
+from sb3_lyapunov.lcpo.policies import LCPOPolicy
 
 SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
 
@@ -25,10 +26,6 @@ SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
 DECREASE_ROWS = ("all", "in_edge")
 #: ``"constant"``: alpha3 throughout; ``"ramp"``: the authors' schedule (see :meth:`LCPO._ramp_alpha3`).
 ALPHA3_SCHEDULES = ("constant", "ramp")
-#: ``"step"``: each row's one-step decrease (the paper); ``"run"``: each row's decrease telescoped to its run's end.
-DECREASE_HORIZONS = ("step", "run")
-#: ``"row"``: each row of the decrease set weighs the same; ``"run"``: each edge run weighs the same.
-CONSTRAINT_WEIGHTINGS = ("row", "run")
 #: The authors' alpha3 ramp: start, factor while the last episode had a cost, factor otherwise.
 ALPHA3_RAMP_START, ALPHA3_RAMP_UP_COSTLY, ALPHA3_RAMP_UP_SAFE = 1e-9, 1.5, 1.01
 
@@ -53,22 +50,10 @@ class LCPO(SafeTrustRegionAlgorithm):
     Over one episode's part of D_Delta the terms at ``rho = 1`` telescope to
     ``L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside
     Delta: the paper's condition (``decrease_rows="all"``) is infeasible for any policy that enters Delta, and the
-    update is then the recovery step (``train/recovery_fraction``). The options below give feasible variants
-    (docs/lcpo.md, "Feasible formulations"):
-
-    - ``decrease_rows="in_edge"``: only the rows that start in Delta (``e = 1``). Each edge run ``s_a ... s_b``
-      then sums to ``-L(s_a) + alpha3 * sum_{t=a..b} c_t`` (plus ``L(s_{b+1})`` if the episode is cut inside Delta):
-      "while in Delta, L falls by alpha3 * c per step", satisfiable by leaving Delta quickly.
-    - ``alpha3_schedule="ramp"``: the authors' code, alpha3 from 1e-9, x1.5 after an iteration whose last episode had
-      a cost, x1.01 otherwise, capped at ``alpha3``.
-    - ``lyapunov_baseline=True``: the constraint's gradient through ``rho * (L(s') e' - L(s) e)`` (a one-step
-      Lyapunov advantage) instead of ``rho * L(s') e'``; the same value at ``rho = 1``, a lower-variance gradient.
-    - ``decrease_horizon="run"`` (with ``decrease_rows="in_edge"``): row ``t`` of the run ``a..b`` carries the
-      decrease telescoped from ``t`` to the run's end, ``rho_t * (L(s_{b+1}) e'_b + alpha3 * sum_{k=t..b} c_k) -
-      L(s_t)``: the action at ``t`` is credited with the whole rest of the stay in Delta (a cost-to-go), not with
-      the one next state.
-    - ``constraint_weighting="run"`` (with ``decrease_rows="in_edge"``): the mean over edge runs of each run's
-      mean term, so that a long stay in Delta and a short one count once each.
+    update is then the recovery step (``train/recovery_fraction``). ``decrease_rows="in_edge"`` keeps only the rows
+    that start in Delta (each edge run ``s_a ... s_b`` then sums to ``L(s_{b+1}) e'_b - L(s_a) + alpha3 * sum c``:
+    satisfiable by leaving Delta), and ``alpha3_schedule="ramp"`` is the authors' alpha3 schedule. See docs/lcpo.md
+    and docs/investigations/lcpo-feasibility.md.
 
     :param policy: The policy (``"MlpPolicy"``: :class:`~sb3_lyapunov.lcpo.policies.LCPOPolicy`).
     :param env: The environment (must report ``info["cost"]``).
@@ -80,13 +65,8 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param gae_lambda: GAE lambda of the reward.
     :param alpha3: ``alpha3 > 0`` of the decrease condition (the cap of the ``"ramp"`` schedule).
     :param decrease_rows: ``"all"`` (the paper: every row of D_Delta) or ``"in_edge"`` (the rows with ``e = 1``).
-    :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code).
-    :param lyapunov_baseline: Whether the constraint's ratio multiplies ``L(s') e' - L(s) e`` (True) or ``L(s') e'``
-        (False, the paper).
-    :param decrease_horizon: ``"step"`` (the paper: one-step terms) or ``"run"`` (each row's decrease telescoped to
-        the end of its edge run; needs ``decrease_rows="in_edge"``).
-    :param constraint_weighting: ``"row"`` (the paper: mean over rows) or ``"run"`` (mean over edge runs; needs
-        ``decrease_rows="in_edge"``).
+    :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code: alpha3 from 1e-9, times 1.5
+        after an iteration whose last episode had a cost, times 1.01 otherwise, capped at ``alpha3``).
     :param lyapunov_candidate: ``"cost"`` or ``"value"``.
     :param safety_gamma: Discount of the ``"value"`` candidate, in ``[0, 1)``.
     :param eta: Edge-set threshold ``eta >= 0``.
@@ -97,8 +77,6 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param line_search_max_iter: Maximum number of line-search candidates.
     :param n_critic_updates: Epochs of critic updates per iteration.
     :param normalize_advantage: Whether to normalise the reward advantages.
-    :param fused_update: ``foreach=True`` Adam for the critics unless ``optimizer_kwargs`` choose (default; bit-identical
-        to SB3's for-loop Adam), see :class:`~sb3_lyapunov.lcpo.lcpo.SafeTrustRegionAlgorithm`.
     :param stats_window_size: Episodes averaged in the rollout logs.
     :param tensorboard_log: Tensorboard log folder.
     :param policy_kwargs: Keyword arguments of the policy.
@@ -125,9 +103,6 @@ class LCPO(SafeTrustRegionAlgorithm):
         alpha3: float = 0.2,
         decrease_rows: str = "all",
         alpha3_schedule: str = "constant",
-        lyapunov_baseline: bool = False,
-        decrease_horizon: str = "step",
-        constraint_weighting: str = "row",
         lyapunov_candidate: str = "cost",
         safety_gamma: float = 0.5,
         eta: float = 0.0,
@@ -138,7 +113,6 @@ class LCPO(SafeTrustRegionAlgorithm):
         line_search_max_iter: int = 10,
         n_critic_updates: int = 10,
         normalize_advantage: bool = True,
-        fused_update: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -153,14 +127,6 @@ class LCPO(SafeTrustRegionAlgorithm):
         self.safety_gamma = check_unit_interval(name, "safety_gamma", safety_gamma, open_high=True)
         self.decrease_rows = check_choice(name, "decrease_rows", decrease_rows, DECREASE_ROWS)
         self.alpha3_schedule = check_choice(name, "alpha3_schedule", alpha3_schedule, ALPHA3_SCHEDULES)
-        self.decrease_horizon = check_choice(name, "decrease_horizon", decrease_horizon, DECREASE_HORIZONS)
-        self.constraint_weighting = check_choice(name, "constraint_weighting", constraint_weighting, CONSTRAINT_WEIGHTINGS)
-        for option, value in (("constraint_weighting", constraint_weighting), ("decrease_horizon", decrease_horizon)):
-            if value == "run" and decrease_rows != "in_edge":
-                raise ValueError(
-                    f"{name}: {option}='run' needs decrease_rows='in_edge' (edge runs are the runs of rows with e = 1)"
-                )
-        self.lyapunov_baseline = bool(lyapunov_baseline)
         #: The alpha3 of the next update (below ``alpha3`` while the ``"ramp"`` schedule climbs).
         self.alpha3_current = ALPHA3_RAMP_START if alpha3_schedule == "ramp" else self.alpha3
         super().__init__(
@@ -183,7 +149,6 @@ class LCPO(SafeTrustRegionAlgorithm):
             n_critic_updates=n_critic_updates,
             normalize_advantage=normalize_advantage,
             eta=eta,
-            fused_update=fused_update,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,
@@ -209,41 +174,6 @@ class LCPO(SafeTrustRegionAlgorithm):
         rows = samples.edge_mask > 0.5
         return rows & (samples.in_edge > 0.5) if self.decrease_rows == "in_edge" else rows
 
-    def _row_weights(self, samples: CostRolloutBufferSamples, rows: th.Tensor) -> th.Tensor:
-        """
-        :param samples: The whole rollout batch.
-        :param rows: The decrease rows (non-empty).
-        :return: The weight of each selected row (they sum to 1): ``1/n``, or ``1 / (n_runs * run length)``.
-        """
-        n_rows = int(rows.sum().item())
-        if self.constraint_weighting == "row":
-            return th.full((n_rows,), 1.0 / n_rows, device=rows.device)
-        _, inverse, counts = th.unique(self._edge_runs(samples)[rows], return_inverse=True, return_counts=True)
-        return 1.0 / (len(counts) * counts[inverse].to(th.float32))
-
-    @staticmethod
-    def _edge_runs(samples: CostRolloutBufferSamples) -> th.Tensor:
-        if samples.edge_run_ids is None or samples.edge_run_cost_to_go is None or samples.edge_run_last is None:
-            raise ValueError("the 'run' options need the batch's edge-run fields (CostRolloutBuffer sets them)")
-        return samples.edge_run_ids
-
-    def _run_future(self, samples: CostRolloutBufferSamples, rows: th.Tensor, lyapunov_next: th.Tensor) -> th.Tensor:
-        """
-        The part of each row's run-telescoped decrease that its action influences.
-
-        :param samples: The whole rollout batch.
-        :param rows: The decrease rows (``e = 1``).
-        :param lyapunov_next: ``L(s')`` of those rows.
-        :return: ``L(s_{b+1}) e'_b + alpha3 * sum_{k=t..b} c_k`` for each row ``t`` of its run ``a..b``.
-        """
-        run_ids = self._edge_runs(samples)[rows].long()
-        assert samples.edge_run_cost_to_go is not None and samples.edge_run_last is not None
-        last = samples.edge_run_last[rows] > 0.5
-        # L(s_{b+1}) e'_b of each run, spread to the run's rows (runs are numbered over the whole rollout)
-        exit_value = th.zeros(int(run_ids.max().item()) + 1, device=rows.device)
-        exit_value[run_ids[last]] = (lyapunov_next * samples.next_in_edge[rows])[last]
-        return exit_value[run_ids] + self.alpha3_current * samples.edge_run_cost_to_go[rows]
-
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
         in_set = self._decrease_rows(samples)
         n_edge = int((samples.edge_mask > 0.5).sum().item())
@@ -260,16 +190,10 @@ class LCPO(SafeTrustRegionAlgorithm):
         with th.no_grad():
             lyapunov_next = self.policy.predict_safety_critic(samples.next_observations[in_set])
             lyapunov_now = self.policy.predict_safety_critic(samples.observations[in_set])
-        weights = self._row_weights(samples, in_set)
-        in_edge = samples.in_edge[in_set]
+        weights = th.full((n_rows,), 1.0 / n_rows, device=in_set.device)  # the mean over the decrease rows
         # Per row: rho * L(s') e' - (L(s) - alpha3 c) e, split into the part rho multiplies and the constant part
-        if self.decrease_horizon == "run":  # rows with e = 1 only: rho * (L(s_{b+1}) e'_b + alpha3 sum c) - L(s)
-            moved, constant = self._run_future(samples, in_set, lyapunov_next), -lyapunov_now
-        else:
-            moved = lyapunov_next * samples.next_in_edge[in_set]
-            constant = (self.alpha3_current * samples.costs[in_set] - lyapunov_now) * in_edge
-        if self.lyapunov_baseline:
-            moved, constant = moved - lyapunov_now * in_edge, constant + lyapunov_now * in_edge
+        moved = lyapunov_next * samples.next_in_edge[in_set]
+        constant = (self.alpha3_current * samples.costs[in_set] - lyapunov_now) * samples.in_edge[in_set]
         weighted_moved = weights * moved
         offset = (weights * constant).sum()
         info["lyapunov_edge_mean"] = float(lyapunov_now.mean().item())
@@ -313,14 +237,14 @@ class LCPO(SafeTrustRegionAlgorithm):
                 f"{setting} is likely infeasible for this start distribution: over an episode's part of D_Delta its "
                 "terms telescope to L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t, >= 0 for every episode "
                 "that starts outside Delta, so only recovery steps are taken and the return is ignored. Use "
-                "alpha3_schedule='ramp' (with decrease_rows='in_edge', a decrease while in Delta); see docs/lcpo.md, "
-                "'Feasible formulations'."
+                "alpha3_schedule='ramp' (with decrease_rows='in_edge', a decrease while in Delta); see "
+                "docs/investigations/lcpo-feasibility.md."
             )
         return (
             f"{setting} is likely out of reach of one trust-region step: each edge run s_a ... s_b sums to "
             "L(s_{b+1}) e'_b - L(s_a) + alpha3 * sum_t c_t, > 0 while the policy stays in Delta longer than "
             "L(s_a) / (alpha3 c) steps or episodes end inside Delta, and one action barely changes L(s'). Use "
-            "alpha3_schedule='ramp' or a smaller alpha3; see docs/lcpo.md, 'Feasible formulations'."
+            "alpha3_schedule='ramp' or a smaller alpha3; see docs/investigations/lcpo-feasibility.md."
         )
 
     def lyapunov_value(self, observation: np.ndarray) -> np.ndarray:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -11,13 +10,15 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from stable_baselines3.sac.policies import Actor
+from torch import nn
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.lagrange import LambdaParameterization
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
-from sb3_lyapunov.common.safe_sac import SafeSAC, _schedule, frozen
+from sb3_lyapunov.common.safe_sac import SafeSAC, rows
+from sb3_lyapunov.common.utils import frozen
 from sb3_lyapunov.common.validation import check_choice, check_int, check_learning_rate, check_positive
 from sb3_lyapunov.lsac.policies import LYAPUNOV_OUTPUTS, LSACPolicy, LyapunovCritic, MlpPolicy
 
@@ -49,26 +50,18 @@ class LSAC(SafeSAC):
     ``Delta L > 0`` and is clamped to ``[0, lambda_max]``. Until D_Delta holds ``edge_batch_size``
     transitions, the actor steps as plain SAC and ``lambda`` stays frozen.
 
-    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"softplus"`` was chosen in learning runs (issue #13,
-    ``docs/lsac.md``, "Design choices"): on CartPole-Safe, 5 seeds of 100 000 steps, its critic's loss stayed
-    below 0.1 (4 of the 5 final policies safe), while the ``"square"`` head (sum of squares of the last layer, the
-    authors' LAC code; the default before) diverged on seed 1 (loss 1e8). ``"square"`` and the paper's ``"relu"``
-    stay available by name.
+    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"softplus"`` was chosen in learning runs (see
+    docs/lsac.md, "Reproduction options", and docs/results.md); the authors' ``"square"`` (LAC) and ``"linear"``
+    (LSAC) heads and the paper's ``"relu"`` stay available by name.
 
-    Hyperparameters of the paper (Table 1): actor lr 1e-4, critic and Lyapunov lr 3e-4, batch 256 for both
-    buffers, tau 0.005, gamma 0.99; candidate, ``alpha3`` and target entropy per task.
+    Hyperparameters of the paper: Table 1 (see docs/lsac.md, "Reproduction options").
 
     :param policy: The policy model (``"MlpPolicy"`` or an :class:`~sb3_lyapunov.lsac.policies.LSACPolicy` class).
     :param env: The environment (must report ``info["cost"]``), or its registered id.
     :param learning_rate: Learning rate (or schedule) of the Q critic and of the entropy coefficient.
-    :param actor_learning_rate: Learning rate (or schedule) of the actor.
-    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
-    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
-    :param lyapunov_learning_rate: Learning rate (or schedule) of the Lyapunov critic.
     :param buffer_size: Replay buffer size.
     :param learning_starts: Number of steps of random actions before learning starts.
     :param batch_size: Minibatch size from the replay buffer.
-    :param edge_batch_size: Minibatch size from the edge buffer (``None``: ``batch_size``).
     :param tau: Polyak coefficient of the target networks.
     :param gamma: Discount factor (of the reward and of the ``"value"`` Lyapunov target).
     :param train_freq: Update the model every ``train_freq`` steps (or ``(n, "episode")``).
@@ -81,34 +74,32 @@ class LSAC(SafeSAC):
     :param ent_coef: Entropy coefficient (``"auto"`` to learn it, as SAC).
     :param target_update_interval: Update the target networks every this many gradient steps.
     :param target_entropy: Target entropy when learning ``ent_coef`` (``"auto"``: ``-dim(A)``).
+    :param actor_learning_rate: Learning rate (or schedule) of the actor.
+    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
+    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
+    :param lyapunov_learning_rate: Learning rate (or schedule) of the Lyapunov critic.
+    :param edge_batch_size: Minibatch size from the edge buffer (``None``: ``batch_size``).
     :param lyapunov_candidate: ``"value"`` or ``"cost"``.
     :param lyapunov_output: ``"softplus"`` (default), ``"square"``, ``"relu"`` or ``"linear"`` (the authors' code; not
         constrained to be non-negative), see :class:`LyapunovCritic`.
     :param decrease_rows: Which rows of the edge minibatch ``Delta L`` averages over: ``"all"`` (default, the paper's
-        condition over D_Delta) or ``"in_edge"`` (only the rows whose state is in Delta, ``e = 1``: the decrease
-        while in Delta). Over one episode the ``"all"`` terms sum to ``L(s_{N+1}) e_{N+1} - L(s_0) e_0 + alpha3 *
-        sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside Delta, so the condition cannot hold
-        for a policy that ever enters Delta from outside; the ``"in_edge"`` terms sum, per stay in Delta that starts
-        at ``s_a``, to ``-L(s_a) + alpha3 * sum_{stay} c_t``: feasible for a policy that leaves Delta soon enough
-        (with the ``"value"`` candidate ``alpha3 < 1`` sets how long a stay may last; ``docs/lsac.md``, "Feasibility").
+        condition over D_Delta), ``"in_edge"`` (only the rows whose state is in Delta, ``e = 1``: the decrease while in
+        Delta, feasible for a policy that leaves Delta soon enough) or ``"to_edge"`` (the authors' code: the rows that
+        reach Delta, ``e' = 1``). What each sums to over an episode: docs/lsac.md, "Feasibility".
     :param target_actor: Sample the next actions of the Q and Lyapunov targets from a Polyak (``tau``) copy of the
         actor instead of the actor itself (the authors' code).
     :param alpha3: Decrease rate ``alpha3 > 0`` of the UUB condition.
     :param eta: Edge threshold ``eta >= 0``: a state is in Delta when its cost is ``> eta``.
-    :param lambda_init: Initial Lagrange multiplier (0.8, as the authors).
+    :param lambda_init: Initial Lagrange multiplier (as the authors).
     :param lambda_learning_rate: Learning rate (or schedule) of the multiplier's optimizer.
-    :param lambda_max: Upper bound of the multiplier (80, as the authors).
+    :param lambda_max: Upper bound of the multiplier (as the authors).
     :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
         a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
-        the literal update of Algorithm 1, whose steps ``lr * violation`` are too small at ``lr = 3e-4`` for
-        ``lambda`` to reach the scale of the Q values within the zoo budgets (``docs/results.md``). See
+        the literal update of Algorithm 1 (too slow at the paper's rate, see docs/results.md). See
         :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
-    :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
-        foreach Adam, and ``L_c(s, a)`` of the decrease evaluated without a graph (its gradient is
-        not used). The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
         before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
-        ``"step"`` on a CPU); see :class:`~sb3_lyapunov.common.safe_sac.SafeSAC`.
+        ``"step"`` on a CPU); see :mod:`sb3_lyapunov.common.finite_guard`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -132,14 +123,9 @@ class LSAC(SafeSAC):
         policy: str | type[LSACPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
-        actor_learning_rate: float | Schedule = 1e-4,
-        ent_coef_learning_rate: float | Schedule | None = None,
-        warmup: str = "random",
-        lyapunov_learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
-        edge_batch_size: int | None = None,
         tau: float = 0.005,
         gamma: float = 0.99,
         train_freq: int | tuple[int, str] = 1,
@@ -152,6 +138,11 @@ class LSAC(SafeSAC):
         ent_coef: str | float = "auto",
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
+        actor_learning_rate: float | Schedule = 1e-4,
+        ent_coef_learning_rate: float | Schedule | None = None,
+        warmup: str = "random",
+        lyapunov_learning_rate: float | Schedule = 3e-4,
+        edge_batch_size: int | None = None,
         lyapunov_candidate: str = "value",
         lyapunov_output: str = "softplus",
         decrease_rows: str = "all",
@@ -162,7 +153,6 @@ class LSAC(SafeSAC):
         lambda_learning_rate: float | Schedule = 3e-4,
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
-        fused_update: bool = True,
         finite_check: str = "auto",
         use_sde: bool = False,
         sde_sample_freq: int = -1,
@@ -212,7 +202,6 @@ class LSAC(SafeSAC):
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
             lambda_parameterization=lambda_parameterization,
-            fused_update=fused_update,
             finite_check=finite_check,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
@@ -264,7 +253,7 @@ class LSAC(SafeSAC):
                 )
         self.policy_kwargs = {**self.policy_kwargs, **settings}
         super()._setup_model()
-        self.lyapunov_lr_schedule = _schedule(self.lyapunov_learning_rate)
+        self.lyapunov_lr_schedule = FloatSchedule(self.lyapunov_learning_rate)
         update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(1))
 
     def _on_step(self) -> None:
@@ -338,19 +327,11 @@ class LSAC(SafeSAC):
         :param next_actions_pi: ``pi(s')`` for them, with gradient into the actor.
         :return: The scalar ``Delta L``.
         """
-        if self.fused_update:
-            # L_c(s, a) carries no gradient: evaluated without a graph, the backward pass skips those rows.
-            with th.no_grad():
-                value_sa = self.lyapunov(edge.observations, edge.actions)
-            with frozen(self.lyapunov.parameters()):
-                value_next = self.lyapunov(edge.next_observations, next_actions_pi)
-        else:
-            n = edge.observations.shape[0]
-            with frozen(self.lyapunov.parameters()):
-                values = self.lyapunov(
-                    th.cat([edge.observations, edge.next_observations]), th.cat([edge.actions, next_actions_pi])
-                )
-            value_sa, value_next = values[:n], values[n:]
+        # L_c(s, a) carries no gradient: evaluated without a graph, the backward pass skips those rows.
+        with th.no_grad():
+            value_sa = self.lyapunov(edge.observations, edge.actions)
+        with frozen(self.lyapunov.parameters()):
+            value_next = self.lyapunov(edge.next_observations, next_actions_pi)
         if self.decrease_rows == "to_edge":
             rows, weights = value_next - value_sa + self.alpha3 * edge.costs, edge.next_in_edge
         else:
@@ -362,71 +343,76 @@ class LSAC(SafeSAC):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """
-        ``gradient_steps`` updates of the entropy coefficient, the critics, the Lyapunov critic, the actor and lambda.
+        :meth:`SafeSAC.train <sb3_lyapunov.common.safe_sac.SafeSAC.train>`, then the feasibility diagnostic.
 
         :param gradient_steps: Number of gradient steps.
         :param batch_size: Replay minibatch size.
         """
-        self._start_train([])
-        update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(self._current_progress_remaining))
-        edge_batch_size = self.effective_edge_batch_size
-        logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        extra_targets: list[tuple[th.nn.Module, th.nn.Module]] = []
-        if self.lyapunov_target is not None:
-            extra_targets.append((self.lyapunov, self.lyapunov_target))
-        if self.actor_target is not None:
-            extra_targets.append((self.actor, self.actor_target))
-        lambda_bound = self.lagrange.max_value * (1.0 - 1e-6)
-        n = batch_size
-
-        with self._update_loop():
-            for gradient_step in range(gradient_steps):
-                edge_active = self.replay_buffer.edge_size >= edge_batch_size
-                data = self.replay_buffer.sample(
-                    batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
-                )
-                self._check_minibatch(data)
-                replay = _rows(data, slice(0, n))
-                if self.use_sde:
-                    self.actor.reset_noise()
-
-                # One actor pass with gradient: pi(s) on the replay rows, pi(s') on the edge rows.
-                actor_obs = th.cat([replay.observations, data.next_observations[n:]]) if edge_active else replay.observations
-                actions_all, log_prob_all = self.actor.action_log_prob(actor_obs)
-                actions_pi, log_prob = actions_all[:n], log_prob_all[:n].reshape(-1, 1)
-
-                # The sample at s' serves the Q target and the Lyapunov target.
-                ent_coef, next_actions = self._entropy_and_critic_steps(replay, log_prob, logs)
-
-                lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
-                lyapunov_values = self.lyapunov(replay.observations, replay.actions)
-                lyapunov_loss = 0.5 * F.mse_loss(lyapunov_values, lyapunov_target)
-                grad_norm = self._optimizer_step(self.lyapunov.optimizer, lyapunov_loss, "Lyapunov critic", grad_norm=True)
-                assert grad_norm is not None
-                logs["train/lyapunov_grad_norm"].append(grad_norm)
-                logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
-                logs["train/lyapunov_value"].append(lyapunov_values.detach().mean())
-                logs["train/lyapunov_target"].append(lyapunov_target.mean())
-
-                actor_loss = self._sac_actor_loss(replay.observations, actions_pi, log_prob, ent_coef)
-                if edge_active:
-                    delta = self.lyapunov_delta(_rows(data, slice(n, None)), actions_all[n:])
-                    actor_loss = actor_loss + self.lagrange.value * delta
-                    logs["train/lyapunov_delta"].append(delta.detach())
-                self._actor_step(actor_loss)
-                logs["train/actor_loss"].append(actor_loss.detach())
-                if edge_active:
-                    self.lagrange.step(delta)
-                    logs["train/lambda_at_bound"].append((self.lagrange.value >= lambda_bound).float())
-                logs["train/lambda"].append(self.lagrange.value)
-
-                self._update_targets(gradient_step, extra_targets)
-
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        super().train(gradient_steps, batch_size)
         self.logger.record("train/edge_buffer_size", self.replay_buffer.edge_size)
-        means = self._record_means(logs)
-        self._check_feasibility(means, gradient_steps)
+        self._check_feasibility(self.finite_guard.means, gradient_steps)
+
+    def _update_learning_rates(self) -> None:
+        super()._update_learning_rates()
+        update_learning_rate(self.lyapunov.optimizer, self.lyapunov_lr_schedule(self._current_progress_remaining))
+
+    def _sample(self, batch_size: int) -> CostReplayBufferSamples:
+        """
+        :param batch_size: Replay minibatch size.
+        :return: ``batch_size`` replay rows, followed by ``edge_batch_size`` rows of D_Delta once it holds that many.
+        """
+        edge_batch_size = self.effective_edge_batch_size
+        edge_active = self.replay_buffer.edge_size >= edge_batch_size
+        return self.replay_buffer.sample(
+            batch_size, env=self._vec_normalize_env, edge_batch_size=edge_batch_size if edge_active else 0
+        )
+
+    def _safety_critic_step(
+        self, replay: CostReplayBufferSamples, next_actions: th.Tensor, logs: dict[str, list[th.Tensor]]
+    ) -> None:
+        """
+        Fit the Lyapunov critic to the candidate's target by least squares on the replay rows.
+
+        :param replay: The replay rows of the minibatch.
+        :param next_actions: ``a' ~ pi(s')`` of the Q target.
+        :param logs: Log key -> tensors of this ``train()`` call.
+        """
+        lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
+        lyapunov_values = self.lyapunov(replay.observations, replay.actions)
+        lyapunov_loss = 0.5 * F.mse_loss(lyapunov_values, lyapunov_target)
+        grad_norm = self.finite_guard.step(self.lyapunov.optimizer, lyapunov_loss, "Lyapunov critic", grad_norm=True)
+        assert grad_norm is not None
+        logs["train/lyapunov_grad_norm"].append(grad_norm)
+        logs["train/lyapunov_loss"].append(lyapunov_loss.detach())
+        logs["train/lyapunov_value"].append(lyapunov_values.detach().mean())
+        logs["train/lyapunov_target"].append(lyapunov_target.mean())
+
+    def _safety_actor_loss(
+        self, data: CostReplayBufferSamples, actions: th.Tensor, batch_size: int, logs: dict[str, list[th.Tensor]]
+    ) -> tuple[th.Tensor, th.Tensor] | None:
+        """
+        :param data: The minibatch: ``batch_size`` replay rows, then the edge rows (none during the cold start).
+        :param actions: ``pi(s)`` on the replay rows, then ``pi(s')`` on the edge rows.
+        :param batch_size: Number of replay rows.
+        :param logs: Log key -> tensors of this ``train()`` call.
+        :return: ``Delta L`` on the edge rows as both the term and the constraint value, or ``None`` without edge rows.
+        """
+        if data.observations.shape[0] == batch_size:
+            return None
+        delta = self.lyapunov_delta(rows(data, slice(batch_size, None)), actions[batch_size:])
+        logs["train/lyapunov_delta"].append(delta.detach())
+        return delta, delta
+
+    def _safety_targets(self) -> list[tuple[nn.Module, nn.Module]]:
+        """
+        :return: The Lyapunov critic's target (``"value"`` candidate) and the actor's (``target_actor``).
+        """
+        pairs: list[tuple[nn.Module, nn.Module]] = []
+        if self.lyapunov_target is not None:
+            pairs.append((self.lyapunov, self.lyapunov_target))
+        if self.actor_target is not None:
+            pairs.append((self.actor, self.actor_target))
+        return pairs
 
     def _check_feasibility(self, means: dict[str, float], gradient_steps: int) -> None:
         """
@@ -505,12 +491,3 @@ class LSAC(SafeSAC):
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
         return [*state_dicts, "lyapunov.optimizer"], variables
-
-
-def _rows(data: CostReplayBufferSamples, rows: slice) -> CostReplayBufferSamples:
-    """
-    :param data: A minibatch.
-    :param rows: Which rows.
-    :return: Those rows of every field.
-    """
-    return CostReplayBufferSamples(*(field[rows] for field in data[:-1]))

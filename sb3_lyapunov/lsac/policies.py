@@ -6,15 +6,13 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BaseModel, ContinuousCritic
+from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp, get_actor_critic_arch
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
-
-from sb3_lyapunov.common.ensemble import EnsembleContinuousCritic
 
 LYAPUNOV_OUTPUTS = ("relu", "square", "softplus", "linear")
 
@@ -100,11 +98,6 @@ class LSACPolicy(SACPolicy):
     :param lyapunov_output: How the Lyapunov critic's output is kept non-negative (see :class:`LyapunovCritic`).
     :param use_lyapunov_target: Whether to build the Polyak target ``L'_c`` (needed by the ``"value"`` candidate).
     :param use_target_actor: Whether to build a Polyak target of the actor (LSAC's ``target_actor``).
-    :param critic_ensemble: Evaluate the twin Q critic (and its target) as one
-        :class:`~sb3_lyapunov.common.ensemble.EnsembleContinuousCritic` (stacked weights, one batched matmul per
-        layer) instead of SB3's separate ``ContinuousCritic`` MLPs. The same function (tested equal within
-        float32 round-off); off by default because on one CPU thread it measured no faster (``benchmarks/README.md``);
-        meant for GPUs, where it saves kernel launches. Saved models keep the layout they were trained with.
     :param kwargs: The other arguments of :class:`~stable_baselines3.sac.policies.SACPolicy`.
     """
 
@@ -123,10 +116,8 @@ class LSACPolicy(SACPolicy):
         lyapunov_output: str = "softplus",
         use_lyapunov_target: bool = True,
         use_target_actor: bool = False,
-        critic_ensemble: bool = False,
         **kwargs: Any,
     ) -> None:
-        self.critic_ensemble = bool(critic_ensemble)
         if lyapunov_output not in LYAPUNOV_OUTPUTS:
             raise ValueError(f"lyapunov_output must be one of {LYAPUNOV_OUTPUTS}, got {lyapunov_output!r}")
         if lyapunov_net_arch is None:
@@ -136,16 +127,6 @@ class LSACPolicy(SACPolicy):
         self.use_lyapunov_target = use_lyapunov_target
         self.use_target_actor = bool(use_target_actor)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, **kwargs)
-
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
-        """
-        :param features_extractor: Features extractor to share (``None``: a new one).
-        :return: SB3's twin critic, or the stacked ensemble when ``critic_ensemble`` is set.
-        """
-        if not self.critic_ensemble:
-            return super().make_critic(features_extractor)
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return EnsembleContinuousCritic(**critic_kwargs).to(self.device)  # type: ignore[return-value]
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
@@ -182,7 +163,6 @@ class LSACPolicy(SACPolicy):
             lyapunov_output=self.lyapunov_output,
             use_lyapunov_target=self.use_lyapunov_target,
             use_target_actor=self.use_target_actor,
-            critic_ensemble=self.critic_ensemble,
             share_features_extractor=self.share_features_extractor,
         )
         return data

@@ -1,19 +1,9 @@
 """
 RL Zoo (``rl_zoo3``) integration: this package's algorithms, Optuna samplers and hyperparameter files.
 
-RL Zoo has no plugin mechanism. Three functions patch its module-level tables in place, each on
-the module it patches; the start-up hook ``sb3_lyapunov_zoo_hook`` calls them as soon as the zoo
-imports those modules, and :func:`apply_patches` (used by ``python -m sb3_lyapunov.train`` /
-``.enjoy``) calls them explicitly. All three are idempotent.
-
-- :func:`patch_utils`: ``rl_zoo3.utils.ALGOS`` gets ``lsac``, ``lcpo``, ``ssac``, ``cpo``
-  (importing :mod:`sb3_lyapunov` also registers the safe environments with gymnasium, so
-  ``--env CartPoleSafe-v0`` needs no ``--gym-packages``); ``enjoy`` prints the episode cost.
-- :func:`patch_hyperparams_opt`: Optuna samplers and converters for those algorithms
-  (:mod:`sb3_lyapunov.rl_zoo.hyperparams_opt`).
-- :func:`patch_exp_manager`: when no ``-conf`` is given, ``ExperimentManager`` reads this
-  package's ``zoo_hyperparams/<algo>.yml`` (see :func:`default_config`); its evaluations record the
-  episode cost and violations, and ``-optimize`` takes a cost limit (:mod:`sb3_lyapunov.rl_zoo.callbacks`).
+RL Zoo has no plugin mechanism: :func:`apply_patches` edits its module-level tables in place. The start-up
+hook ``sb3_lyapunov_zoo_hook`` calls it when ``rl_zoo3`` is imported; ``python -m sb3_lyapunov.train`` and
+``.enjoy`` call it explicitly. See docs/rl_zoo.md.
 """
 
 from __future__ import annotations
@@ -21,19 +11,11 @@ from __future__ import annotations
 import functools
 import importlib
 import inspect
-import os
-import pathlib
-import sys
 from importlib.resources import files
-from types import ModuleType
+from pathlib import Path
 from typing import Any
 
 import yaml
-
-if sys.version_info >= (3, 11):
-    from importlib.resources.abc import Traversable
-else:  # pragma: no cover
-    from importlib.abc import Traversable
 
 #: ``--algo`` name -> class name exported by :mod:`sb3_lyapunov`.
 ZOO_ALGOS: dict[str, str] = {"lsac": "LSAC", "lcpo": "LCPO", "ssac": "SSAC", "cpo": "CPO"}
@@ -41,194 +23,142 @@ ZOO_ALGOS: dict[str, str] = {"lsac": "LSAC", "lcpo": "LCPO", "ssac": "SSAC", "cp
 #: The package holding the hyperparameter files (the top-level ``zoo_hyperparams/`` folder of the repository).
 HYPERPARAMS_PACKAGE = "sb3_lyapunov.zoo_hyperparams"
 
-_PATCHED_MARK = "_sb3_lyapunov_default_config"
-
 #: Keys of a hyperparameter entry that RL Zoo consumes itself (the others go to the algorithm's constructor).
 ZOO_ONLY_KEYS = frozenset(
     {"n_timesteps", "policy", "env_wrapper", "vec_env_wrapper", "monitor_kwargs", "callback", "n_envs", "normalize",
      "normalize_kwargs", "env_kwargs", "frame_stack"}
 )  # fmt: skip
 
+_PATCHED_MARK = "_sb3_lyapunov_patched"
 
-def hyperparams_file(algo: str) -> Traversable:
+
+def hyperparams_file(algo: str) -> Path:
     """
     This package's RL Zoo hyperparameter file of an algorithm (it may not exist, e.g. for ``ppo``).
 
     :param algo: The ``--algo`` name, e.g. ``"lsac"`` or ``"sac"``.
-    :return: The resource ``zoo_hyperparams/<algo>.yml``.
+    :return: The path of ``zoo_hyperparams/<algo>.yml``.
+    :raises RuntimeError: If the package is installed where its files have no path (RL Zoo opens files by path).
     """
-    return files(HYPERPARAMS_PACKAGE) / f"{algo}.yml"
+    folder = files(HYPERPARAMS_PACKAGE)
+    if not isinstance(folder, Path):
+        raise RuntimeError(f"{HYPERPARAMS_PACKAGE} is not on the file system ({folder!r}): pass RL Zoo `-conf <file>`")
+    return folder / f"{algo}.yml"
+
+
+def _entries(algo: str) -> dict[str, Any]:
+    path = hyperparams_file(algo)
+    return (yaml.safe_load(path.read_text(encoding="utf-8")) or {}) if path.is_file() else {}
 
 
 def default_config(algo: str, env_id: str) -> str | None:
     """
     The hyperparameter file RL Zoo should read when the user gives no ``-conf``.
 
-    For this package's algorithms, always this package's file. For the zoo's own algorithms, this
-    package's file only when it has an entry for ``env_id`` (``sac`` on the safe environments, for the
-    baseline comparison); otherwise None, and the zoo keeps its own file.
+    This package's algorithms always read this package's file. The zoo's own algorithms read it only where it
+    has an entry for ``env_id`` (``sac`` on the safe environments); otherwise None: the zoo's own file.
 
     :param algo: The ``--algo`` name.
     :param env_id: The ``--env`` id.
     :return: A file-system path, or None.
     :raises FileNotFoundError: If the file of one of this package's algorithms is missing from the installation.
     """
-    resource = hyperparams_file(algo)
-    if algo not in ZOO_ALGOS:
-        if not resource.is_file():
-            return None
-        entries = yaml.safe_load(resource.read_text(encoding="utf-8")) or {}
-        if env_id not in entries:
-            return None
-    elif not resource.is_file():
-        raise FileNotFoundError(f"sb3-lyapunov's hyperparameter file {algo}.yml is missing from {HYPERPARAMS_PACKAGE}")
-    if not isinstance(resource, pathlib.Path):
-        raise RuntimeError(
-            f"sb3-lyapunov is installed in a way that does not put {algo}.yml on the file system ({resource!r}); "
-            "RL Zoo opens hyperparameter files by path: pass `-conf <file>`."
-        )
-    return os.fspath(resource)
-
-
-def hyperparams_entry(algo: str, env_id: str) -> dict[str, Any]:
-    """
-    The entry of ``env_id`` in this package's hyperparameter file of ``algo``, as the file writes it.
-
-    :param algo: The ``--algo`` name, e.g. ``"lsac"``.
-    :param env_id: The environment id, e.g. ``"CartPoleSafe-v0"``.
-    :return: The entry (zoo keys such as ``n_timesteps`` included).
-    :raises KeyError: If the file or the entry does not exist.
-    """
-    resource = hyperparams_file(algo)
-    if not resource.is_file():
-        raise KeyError(f"sb3-lyapunov has no hyperparameter file {algo}.yml")
-    entries = yaml.safe_load(resource.read_text(encoding="utf-8")) or {}
-    if env_id not in entries:
-        raise KeyError(f"{algo}.yml has no entry for {env_id!r}; it has {sorted(entries)}")
-    return dict(entries[env_id])
+    path = hyperparams_file(algo)
+    if algo in ZOO_ALGOS and not path.is_file():
+        raise FileNotFoundError(f"sb3-lyapunov's hyperparameter file {path} is missing")
+    return str(path) if algo in ZOO_ALGOS or env_id in _entries(algo) else None
 
 
 def constructor_arguments(algo: str, env_id: str) -> dict[str, Any]:
     """
-    The constructor arguments of an entry of this package's hyperparameter files, for use outside the zoo.
+    An entry of this package's hyperparameter files as constructor arguments, for use outside the zoo.
 
-    ``policy`` is included; the keys the zoo consumes itself (:data:`ZOO_ONLY_KEYS` but ``policy``) are not.
-
-    :param algo: The ``--algo`` name.
-    :param env_id: The environment id.
-    :return: Keyword arguments of the algorithm's constructor (``policy`` included).
+    :param algo: The ``--algo`` name, e.g. ``"lsac"``.
+    :param env_id: The environment id, e.g. ``"CartPoleSafe-v0"``.
+    :return: Keyword arguments of the algorithm's constructor, ``policy`` included, without the zoo's own keys.
+    :raises KeyError: If the file or the entry does not exist.
     :raises ValueError: If the entry holds a value the zoo would evaluate as Python (a string ``policy_kwargs``...).
     """
-    entry = hyperparams_entry(algo, env_id)
-    kwargs = {key: value for key, value in entry.items() if key not in ZOO_ONLY_KEYS or key == "policy"}
+    entries = _entries(algo)
+    if env_id not in entries:
+        raise KeyError(f"sb3-lyapunov's {algo}.yml has no entry for {env_id!r}; it has {sorted(entries)}")
+    kwargs = {key: value for key, value in entries[env_id].items() if key not in ZOO_ONLY_KEYS or key == "policy"}
     for key in ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"):
         if isinstance(kwargs.get(key), str):
             raise ValueError(f"{algo}.yml's {env_id} entry gives {key} as Python code ({kwargs[key]!r}); pass it yourself")
     return kwargs
 
 
-def algorithm_class(algo: str) -> type:
+def apply_patches() -> None:
     """
-    The class of one of this package's algorithms.
+    Register this package with RL Zoo, in place (idempotent).
 
-    :param algo: One of :data:`ZOO_ALGOS`.
-    :return: The algorithm class.
-    :raises KeyError: If ``algo`` is not one of this package's algorithms.
+    - ``rl_zoo3.utils.ALGOS`` gets ``lsac``, ``lcpo``, ``ssac``, ``cpo`` (importing :mod:`sb3_lyapunov` also
+      registers the safe environments, so ``--env CartPoleSafe-v0`` needs no ``--gym-packages``).
+    - ``rl_zoo3.hyperparams_opt`` gets their Optuna samplers (:mod:`sb3_lyapunov.rl_zoo.hyperparams_opt`).
+    - ``create_test_env`` (``rl_zoo3.enjoy``) reports the episode cost
+      (:class:`~sb3_lyapunov.rl_zoo.wrappers.VecEpisodeCostReport`).
+    - ``rl_zoo3.exp_manager`` builds :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooEvalCallback` and
+      :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooTrialEvalCallback` (the episode cost in its evaluations), and
+      its ``ExperimentManager`` is patched by :func:`_patch_experiment_manager`.
     """
-    if algo not in ZOO_ALGOS:
-        raise KeyError(f"{algo!r} is not an sb3-lyapunov algorithm; choose one of {sorted(ZOO_ALGOS)}")
-    module = importlib.import_module("sb3_lyapunov")
-    return getattr(module, ZOO_ALGOS[algo])
-
-
-def patch_utils(module: ModuleType) -> None:
-    """
-    Add this package's algorithms to ``rl_zoo3.utils.ALGOS`` and report the cost in ``enjoy`` (in place).
-
-    ``create_test_env`` (the environment of ``python -m rl_zoo3.enjoy``) is wrapped so that its VecEnv
-    is a :class:`~sb3_lyapunov.rl_zoo.wrappers.VecEpisodeCostReport`: ``enjoy`` then also prints the
-    episode cost and violations (on environments that report ``info["cost"]``).
-
-    :param module: The module ``rl_zoo3.utils``.
-    :raises ImportError: Naming every algorithm that could not be imported (the others are registered).
-    """
-    original = module.create_test_env
-    if not getattr(original, _PATCHED_MARK, False):
-        from sb3_lyapunov.rl_zoo.wrappers import VecEpisodeCostReport
-
-        @functools.wraps(original)
-        def create_test_env(*args: Any, **kwargs: Any) -> Any:
-            return VecEpisodeCostReport(original(*args, **kwargs))
-
-        setattr(create_test_env, _PATCHED_MARK, True)
-        module.create_test_env = create_test_env  # type: ignore[attr-defined]
-        package = sys.modules.get("rl_zoo3")
-        if package is not None and getattr(package, "create_test_env", None) is original:
-            # rl_zoo3 imported its utils before this patch (apply_patches): rl_zoo3.enjoy imports it from the package.
-            package.create_test_env = create_test_env  # type: ignore[attr-defined]
-    errors = []
-    for algo in ZOO_ALGOS:
-        try:
-            module.ALGOS[algo] = algorithm_class(algo)
-        except (ImportError, AttributeError) as exc:
-            errors.append(f"{algo}: {type(exc).__name__}: {exc}")
-    if errors:
-        raise ImportError("could not import " + "; ".join(errors))
-
-
-def patch_hyperparams_opt(module: ModuleType) -> None:
-    """
-    Add this package's Optuna samplers and converters to ``rl_zoo3.hyperparams_opt`` (in place).
-
-    :param module: The module ``rl_zoo3.hyperparams_opt``.
-    """
+    zoo: Any = importlib.import_module("rl_zoo3")
+    utils: Any = importlib.import_module("rl_zoo3.utils")
+    hyperparams_opt: Any = importlib.import_module("rl_zoo3.hyperparams_opt")
+    exp_manager: Any = importlib.import_module("rl_zoo3.exp_manager")
+    if getattr(zoo, _PATCHED_MARK, False):  # also when importing rl_zoo3 above ran the start-up hook
+        return
     from sb3_lyapunov.rl_zoo.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+    from sb3_lyapunov.rl_zoo.wrappers import VecEpisodeCostReport
 
-    module.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
-    module.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
+    package = importlib.import_module("sb3_lyapunov")
+    utils.ALGOS.update({algo: getattr(package, name) for algo, name in ZOO_ALGOS.items()})
+    hyperparams_opt.HYPERPARAMS_SAMPLER.update(HYPERPARAMS_SAMPLER)
+    hyperparams_opt.HYPERPARAMS_CONVERTER.update(HYPERPARAMS_CONVERTER)
+    create_test_env = utils.create_test_env
+
+    @functools.wraps(create_test_env)
+    def create_test_env_with_cost(*args: Any, **kwargs: Any) -> Any:
+        return VecEpisodeCostReport(create_test_env(*args, **kwargs))
+
+    # rl_zoo3.enjoy imports it from the package, which imported it from utils.
+    utils.create_test_env = zoo.create_test_env = create_test_env_with_cost
+    exp_manager.EvalCallback = _zoo_eval_callback
+    exp_manager.TrialEvalCallback = _zoo_trial_eval_callback
+    _patch_experiment_manager(exp_manager.ExperimentManager, exp_manager.SimpleLinearSchedule)
+    setattr(zoo, _PATCHED_MARK, True)
 
 
-def patch_exp_manager(module: ModuleType) -> None:
+# sb3_lyapunov.rl_zoo.callbacks imports rl_zoo3, whose import runs apply_patches (the start-up hook): it is imported
+# late, when the zoo calls one of these.
+def _zoo_eval_callback(*args: Any, **kwargs: Any) -> Any:
+    from sb3_lyapunov.rl_zoo.callbacks import ZooEvalCallback
+
+    return ZooEvalCallback(*args, **kwargs)
+
+
+def _zoo_trial_eval_callback(*args: Any, **kwargs: Any) -> Any:
+    from sb3_lyapunov.rl_zoo.callbacks import ZooTrialEvalCallback
+
+    return ZooTrialEvalCallback(*args, **kwargs)
+
+
+def _patch_experiment_manager(manager_cls: Any, linear_schedule: Any) -> None:
     """
-    Patch ``rl_zoo3.exp_manager`` (in place) for this package's files and for the safety cost.
+    Patch RL Zoo's ``ExperimentManager`` for this package's files and for the safety cost.
 
-    - ``ExperimentManager`` defaults to this package's hyperparameter files (:func:`default_config`);
-      an explicit ``config`` (``-conf``) is always used as given.
-    - The zoo's ``lin_<value>`` schedule strings, which it reads for ``learning_rate`` only, also work for this
-      package's other rates (``actor_learning_rate``, ``lyapunov_learning_rate``, ``lambda_learning_rate``,
-      ``ent_coef_learning_rate``, ...: every key ending in ``_learning_rate``).
-    - Its evaluation callbacks become :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooEvalCallback` (``--eval-freq``)
-      and :class:`~sb3_lyapunov.rl_zoo.callbacks.ZooTrialEvalCallback` (``-optimize``): the episode cost and
-      violations in ``evaluations.npz`` and the logs, on environments that report ``info["cost"]``.
+    - Without ``config`` (``-conf``) it reads :func:`default_config`; a given ``config`` is used as given.
+    - The zoo's ``lin_<value>`` schedules, which it reads for ``learning_rate`` only, also work for every key
+      ending in ``_learning_rate`` (``actor_learning_rate``, ``lambda_learning_rate``, ...).
     - The hyperparameter :data:`~sb3_lyapunov.rl_zoo.callbacks.COST_LIMIT_KEY` is taken out of the model's
       arguments and, with ``-optimize``, prunes the trials over that mean episode cost
       (:func:`~sb3_lyapunov.rl_zoo.callbacks.cost_aware_objective_value`).
 
-    :param module: The module ``rl_zoo3.exp_manager``.
+    :param manager_cls: ``rl_zoo3.exp_manager.ExperimentManager``.
+    :param linear_schedule: ``rl_zoo3.utils.SimpleLinearSchedule``.
     """
-    from sb3_lyapunov.rl_zoo import callbacks
-
-    module.EvalCallback = callbacks.ZooEvalCallback  # type: ignore[attr-defined]
-    module.TrialEvalCallback = callbacks.ZooTrialEvalCallback  # type: ignore[attr-defined]
-    manager_cls = module.ExperimentManager
-    original_schedules = manager_cls._preprocess_schedules
-    if not getattr(original_schedules, _PATCHED_MARK, False):
-
-        def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
-            hyperparams = original_schedules(hyperparams)
-            for key, value in hyperparams.items():
-                if key.endswith("_learning_rate") and isinstance(value, str):
-                    kind, _, initial = value.partition("_")
-                    if kind != "lin":
-                        raise ValueError(f"{key}: only 'lin_<value>' schedules are supported, got {value!r}")
-                    hyperparams[key] = module.SimpleLinearSchedule(float(initial))
-            return hyperparams
-
-        setattr(_preprocess_schedules, _PATCHED_MARK, True)
-        manager_cls._preprocess_schedules = staticmethod(_preprocess_schedules)
-    if getattr(manager_cls.__init__, _PATCHED_MARK, False):
-        return
     original_init = manager_cls.__init__
+    original_schedules = manager_cls._preprocess_schedules
     original_preprocess = manager_cls._preprocess_hyperparams
     original_objective = manager_cls.objective
     original_optimization = manager_cls.hyperparameters_optimization
@@ -240,18 +170,30 @@ def patch_exp_manager(module: ModuleType) -> None:
         self.optimize_cost_limit = None
         self.n_trials_within_cost_limit = 0
         if not signature.bind(self, *args, **kwargs).arguments.get("config"):
-            config = default_config(self.algo, self.env_name.gym_id)
-            if config is not None:
-                self.config = config
+            self.config = default_config(self.algo, self.env_name.gym_id) or self.config
+
+    def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+        hyperparams = original_schedules(hyperparams)
+        for key, value in hyperparams.items():
+            if key.endswith("_learning_rate") and isinstance(value, str):
+                kind, _, initial = value.partition("_")
+                if kind != "lin":
+                    raise ValueError(f"{key}: only 'lin_<value>' schedules are supported, got {value!r}")
+                hyperparams[key] = linear_schedule(float(initial))
+        return hyperparams
 
     @functools.wraps(original_preprocess)
     def _preprocess_hyperparams(self: Any, hyperparams: dict[str, Any]) -> Any:
-        hyperparams = dict(hyperparams)
+        from sb3_lyapunov.rl_zoo import callbacks
+
+        hyperparams = dict(hyperparams)  # the caller's dict is saved to config.yml as given
         self.optimize_cost_limit = callbacks.check_cost_limit(hyperparams.pop(callbacks.COST_LIMIT_KEY, None))
         return original_preprocess(self, hyperparams)
 
     @functools.wraps(original_objective)
     def objective(self: Any, trial: Any) -> float:
+        from sb3_lyapunov.rl_zoo import callbacks
+
         value = callbacks.cost_aware_objective_value(trial, original_objective(self, trial), self.optimize_cost_limit)
         self.n_trials_within_cost_limit += 1
         return value
@@ -263,41 +205,27 @@ def patch_exp_manager(module: ModuleType) -> None:
         except ValueError as exc:  # study.best_trial of a study without a completed trial
             if self.optimize_cost_limit is None or self.n_trials_within_cost_limit > 0:
                 raise
+            from sb3_lyapunov.rl_zoo.callbacks import COST_ATTR, COST_LIMIT_KEY
+
             raise SystemExit(
-                f"no trial completed within {callbacks.COST_LIMIT_KEY}={self.optimize_cost_limit:g}: every trial was over "
-                f"the limit or pruned (the trials' user attributes {callbacks.COST_ATTR!r} hold their costs). "
+                f"no trial completed within {COST_LIMIT_KEY}={self.optimize_cost_limit:g}: every trial was over "
+                f"the limit or pruned (the trials' user attributes {COST_ATTR!r} hold their costs). "
                 "Raise the budget (-n), the limit, or the number of trials."
             ) from exc
 
-    setattr(__init__, _PATCHED_MARK, True)
     manager_cls.__init__ = __init__
+    manager_cls._preprocess_schedules = staticmethod(_preprocess_schedules)
     manager_cls._preprocess_hyperparams = _preprocess_hyperparams
     manager_cls.objective = objective
     manager_cls.hyperparameters_optimization = hyperparameters_optimization
-
-
-def apply_patches() -> None:
-    """
-    Import ``rl_zoo3``'s utils, hyperparams_opt and exp_manager and patch them (idempotent).
-
-    The explicit equivalent of the start-up hook, for environments where it does not run.
-    """
-    patch_utils(importlib.import_module("rl_zoo3.utils"))
-    patch_hyperparams_opt(importlib.import_module("rl_zoo3.hyperparams_opt"))
-    patch_exp_manager(importlib.import_module("rl_zoo3.exp_manager"))
 
 
 __all__ = [
     "HYPERPARAMS_PACKAGE",
     "ZOO_ALGOS",
     "ZOO_ONLY_KEYS",
-    "algorithm_class",
     "apply_patches",
     "constructor_arguments",
     "default_config",
-    "hyperparams_entry",
     "hyperparams_file",
-    "patch_exp_manager",
-    "patch_hyperparams_opt",
-    "patch_utils",
 ]

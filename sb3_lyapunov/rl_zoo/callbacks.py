@@ -1,21 +1,10 @@
 """
 Cost-aware stand-ins for RL Zoo's evaluation callbacks, and the cost limit of ``-optimize``.
 
-:func:`sb3_lyapunov.rl_zoo.patch_exp_manager` makes ``rl_zoo3.exp_manager`` build these instead of
-its own callbacks, for every algorithm (the zoo's ``sac`` included):
-
-- :class:`ZooEvalCallback` replaces SB3's ``EvalCallback`` of ``--eval-freq``. On an environment
-  that reports ``info["cost"]`` it is :class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback`:
-  ``evaluations.npz`` gets the arrays ``costs`` and ``violations``, the logger (TensorBoard
-  included) ``eval/mean_ep_cost`` and ``eval/mean_ep_violations``, and ``best_safe_model.zip`` is
-  saved beside ``best_model.zip``. On any other environment it is SB3's ``EvalCallback``, unchanged.
-- :class:`ZooTrialEvalCallback` replaces RL Zoo's ``TrialEvalCallback`` of ``-optimize``: the same
-  evaluation, reported to Optuna as the zoo does (mean return), plus the trial's user attributes
-  ``eval_mean_cost`` and ``eval_mean_violations`` (of its last evaluation).
-- :func:`cost_aware_objective_value` applies the cost limit of ``-optimize``: with the
-  hyperparameter :data:`COST_LIMIT_KEY` set (``-params optimize_cost_limit:0.5``, or a key of the
-  ``-conf`` file), a trial whose last evaluation's mean episode cost exceeds the limit is pruned,
-  so the study ranks by return among the trials within the limit.
+:func:`sb3_lyapunov.rl_zoo.apply_patches` makes ``rl_zoo3.exp_manager`` build :class:`ZooEvalCallback`
+(``--eval-freq``) and :class:`ZooTrialEvalCallback` (``-optimize``) for every algorithm, the zoo's included.
+With the hyperparameter :data:`COST_LIMIT_KEY` set (``-params optimize_cost_limit:0.5``), a trial whose last
+evaluation's mean episode cost exceeds it is pruned (:func:`cost_aware_objective_value`).
 """
 
 from __future__ import annotations
@@ -43,10 +32,10 @@ class ZooEvalCallback(SafetyEvalCallback):
     """
     RL Zoo's evaluation callback with the safety cost where the environment reports one.
 
-    It takes SB3's ``EvalCallback`` arguments (as RL Zoo passes them). At the first evaluation it
-    finds out whether the evaluation environment reports ``info["cost"]``: if it does, every
-    evaluation is :class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback`'s; if not, SB3's
-    ``EvalCallback``'s (the zoo's behaviour on environments without a cost).
+    At the first evaluation it finds out whether the evaluation environment reports ``info["cost"]``: if so,
+    every evaluation is :class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback`'s (``costs`` and
+    ``violations`` in ``evaluations.npz``, ``eval/mean_ep_cost``, ``best_safe_model.zip``); if not, SB3's
+    ``EvalCallback``'s, unchanged.
 
     :param eval_env: The evaluation environment.
     :param kwargs: Further arguments of :class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback`.
@@ -81,9 +70,6 @@ class ZooTrialEvalCallback(TrialEvalCallback, ZooEvalCallback):  # type: ignore[
     :param trial: The Optuna trial.
     :param kwargs: Further arguments of RL Zoo's ``TrialEvalCallback``.
     """
-
-    def __init__(self, eval_env: Any, trial: optuna.Trial, **kwargs: Any) -> None:
-        super().__init__(eval_env, trial, **kwargs)
 
     def _on_step(self) -> bool:
         n_evaluations = self.eval_idx

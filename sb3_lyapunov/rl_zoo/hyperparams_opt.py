@@ -1,22 +1,11 @@
 """
 Optuna samplers for ``python -m rl_zoo3.train --algo <lsac|ssac|lcpo|cpo> -optimize``.
 
-Each sampler draws the optimisation hyperparameters of its algorithm (as RL Zoo's SAC and TRPO
-samplers do) plus the algorithm's own: for LSAC the Lyapunov candidate, alpha3, the actor, Lyapunov
-and multiplier learning rates and the target entropy; for LCPO the candidate, alpha3 and the safety
-discount and the Lyapunov learning rate; for SSAC the multiplier learning rate and the safety
-discount; for CPO the cost critic's learning rate and the cost GAE λ.
-
-What defines the *constraint* is never sampled: the cost limit ``d`` (``cost_limit``), the edge
-threshold ``eta`` and the bound ``lambda_max`` stay as in the hyperparameter file, and the network
-architectures stay the paper's. RL Zoo's objective is the evaluation return; the hyperparameter
-``optimize_cost_limit`` prunes the trials whose mean evaluation cost exceeds it
-(:mod:`sb3_lyapunov.rl_zoo.callbacks`), and every trial records its cost as a user attribute.
-
-Names follow RL Zoo's conventions, which :data:`HYPERPARAMS_CONVERTER` turns back into constructor
-arguments (``--trial-id`` reads a stored trial through them): ``one_minus_gamma`` → ``gamma``,
-``one_minus_gae_lambda`` → ``gae_lambda``, ``one_minus_cost_gae_lambda`` → ``cost_gae_lambda``,
-``<name>_pow`` → ``<name> = 2 ** value``, ``train_freq`` → also ``gradient_steps``.
+Each sampler draws RL Zoo's SAC or TRPO optimisation hyperparameters plus its algorithm's own. What defines
+the constraint (``cost_limit``, ``eta``, ``lambda_max``) and the network architectures are never sampled.
+:data:`HYPERPARAMS_CONVERTER` turns the zoo-style names back into constructor arguments (``--trial-id``):
+``one_minus_<name>`` -> ``<name> = 1 - value``, ``<name>_pow`` -> ``<name> = 2 ** value``, and ``train_freq``
+also sets ``gradient_steps``.
 """
 
 from __future__ import annotations

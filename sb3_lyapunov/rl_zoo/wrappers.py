@@ -51,11 +51,9 @@ class VecEpisodeCostReport(VecEnvWrapper):
     """
     Print each finished episode's safety cost and violations, and their means on ``close()``.
 
-    RL Zoo's ``enjoy`` prints the episode reward and length only; the patched ``create_test_env``
-    (:func:`sb3_lyapunov.rl_zoo.patch_utils`) wraps its VecEnv in this, so ``python -m rl_zoo3.enjoy``
-    also prints ``Episode Cost: ..., Violations: ...`` per episode and, after the zoo's
-    ``Mean reward``, the mean episode cost and violations. Steps whose ``info`` has no ``"cost"``
-    (environments without a cost) are ignored: then nothing is printed.
+    :func:`sb3_lyapunov.rl_zoo.apply_patches` wraps the VecEnv of ``python -m rl_zoo3.enjoy`` in this, so it
+    also prints ``Episode Cost: ..., Violations: ...`` per episode and, after the zoo's ``Mean reward``, the
+    means. Steps whose ``info`` has no ``"cost"`` are ignored: then nothing is printed.
 
     :param venv: The VecEnv.
     """

@@ -7,12 +7,9 @@ from typing import Any
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ContinuousCritic
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
-
-from sb3_lyapunov.common.ensemble import EnsembleContinuousCritic
 
 
 class SSACPolicy(SACPolicy):
@@ -29,11 +26,6 @@ class SSACPolicy(SACPolicy):
     :param lr_schedule: Learning rate schedule of the optimizers.
     :param net_arch: Actor and critic architecture, as for SAC.
     :param activation_fn: Activation function.
-    :param critic_ensemble: Evaluate the twin Q critic (and its target) as one
-        :class:`~sb3_lyapunov.common.ensemble.EnsembleContinuousCritic` (stacked weights, one batched matmul per
-        layer) instead of SB3's separate ``ContinuousCritic`` MLPs. The same function (tested equal within
-        float32 round-off); off by default because on one CPU thread it measured no faster (``benchmarks/README.md``);
-        meant for GPUs, where it saves kernel launches. Saved models keep the layout they were trained with.
     :param kwargs: The other arguments of :class:`~stable_baselines3.sac.policies.SACPolicy`.
     """
 
@@ -47,21 +39,9 @@ class SSACPolicy(SACPolicy):
         lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
-        critic_ensemble: bool = False,
         **kwargs: Any,
     ) -> None:
-        self.critic_ensemble = bool(critic_ensemble)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, **kwargs)
-
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
-        """
-        :param features_extractor: Features extractor to share (``None``: a new one).
-        :return: SB3's twin critic, or the stacked ensemble when ``critic_ensemble`` is set.
-        """
-        if not self.critic_ensemble:
-            return super().make_critic(features_extractor)
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return EnsembleContinuousCritic(**critic_kwargs).to(self.device)  # type: ignore[return-value]
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
@@ -85,7 +65,7 @@ class SSACPolicy(SACPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(share_features_extractor=self.share_features_extractor, critic_ensemble=self.critic_ensemble)
+        data.update(share_features_extractor=self.share_features_extractor)
         return data
 
     def set_training_mode(self, mode: bool) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -10,11 +9,14 @@ import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import update_learning_rate
+from torch import nn
 from torch.nn import functional as F
 
 from sb3_lyapunov.common.lagrange import LambdaParameterization
-from sb3_lyapunov.common.replay_buffers import CostReplayBuffer
-from sb3_lyapunov.common.safe_sac import SafeSAC, frozen
+from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
+from sb3_lyapunov.common.safe_sac import SafeSAC
+from sb3_lyapunov.common.utils import frozen
 from sb3_lyapunov.common.validation import check_non_negative, check_unit_interval
 from sb3_lyapunov.ssac.policies import MlpPolicy, SSACPolicy
 
@@ -34,9 +36,6 @@ class SSAC(SafeSAC):
     :param policy: The policy model (``"MlpPolicy"`` or an :class:`~sb3_lyapunov.ssac.policies.SSACPolicy` class).
     :param env: The environment (must report ``info["cost"]``), or its registered id.
     :param learning_rate: Learning rate (or schedule) of the Q critic, the cost critic and the entropy coefficient.
-    :param actor_learning_rate: Learning rate (or schedule) of the actor.
-    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
-    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
     :param buffer_size: Replay buffer size.
     :param learning_starts: Number of steps of random actions before learning starts.
     :param batch_size: Minibatch size.
@@ -52,6 +51,9 @@ class SSAC(SafeSAC):
     :param ent_coef: Entropy coefficient (``"auto"`` to learn it, as SAC).
     :param target_update_interval: Update the target networks every this many gradient steps.
     :param target_entropy: Target entropy when learning ``ent_coef`` (``"auto"``: ``-dim(A)``).
+    :param actor_learning_rate: Learning rate (or schedule) of the actor.
+    :param ent_coef_learning_rate: Learning rate (or schedule) of the entropy coefficient (``None``: ``learning_rate``).
+    :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
     :param cost_limit: The constraint's bound ``d`` on the expected discounted cost.
     :param cost_gamma: Discount of the cost critic, in ``[0, 1)``.
     :param lambda_init: Initial Lagrange multiplier.
@@ -59,14 +61,11 @@ class SSAC(SafeSAC):
     :param lambda_max: Upper bound of the multiplier.
     :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
         a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
-        the literal update of Algorithm 1, whose steps ``lr * violation`` are too small at ``lr = 3e-4`` for
-        ``lambda`` to reach the scale of the Q values within the zoo budgets (``docs/results.md``). See
+        the literal update of Algorithm 1 (too slow at the paper's rate, see docs/results.md). See
         :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
-    :param fused_update: The fast update path (default): Polyak updates of all targets in two foreach calls,
-        and foreach Adam. The same arithmetic as ``False`` (SB3's plain loops); see ``benchmarks/README.md``.
     :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
         before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
-        ``"step"`` on a CPU); see :class:`~sb3_lyapunov.common.safe_sac.SafeSAC`.
+        ``"step"`` on a CPU); see :mod:`sb3_lyapunov.common.finite_guard`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -89,9 +88,6 @@ class SSAC(SafeSAC):
         policy: str | type[SSACPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
-        actor_learning_rate: float | Schedule = 1e-4,
-        ent_coef_learning_rate: float | Schedule | None = None,
-        warmup: str = "random",
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -107,13 +103,15 @@ class SSAC(SafeSAC):
         ent_coef: str | float = "auto",
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
+        actor_learning_rate: float | Schedule = 1e-4,
+        ent_coef_learning_rate: float | Schedule | None = None,
+        warmup: str = "random",
         cost_limit: float = 0.5,
         cost_gamma: float = 0.5,
         lambda_init: float = 0.8,
         lambda_learning_rate: float | Schedule = 3e-4,
         lambda_max: float = 80.0,
         lambda_parameterization: LambdaParameterization = "log",
-        fused_update: bool = True,
         finite_check: str = "auto",
         use_sde: bool = False,
         sde_sample_freq: int = -1,
@@ -154,7 +152,6 @@ class SSAC(SafeSAC):
             lambda_learning_rate=lambda_learning_rate,
             lambda_max=lambda_max,
             lambda_parameterization=lambda_parameterization,
-            fused_update=fused_update,
             finite_check=finite_check,
             use_sde=use_sde,
             sde_sample_freq=sde_sample_freq,
@@ -192,47 +189,45 @@ class SSAC(SafeSAC):
         with th.no_grad():
             return costs + self.cost_gamma * (1 - dones) * self.cost_critic_target(next_observations, next_actions)[0]
 
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+    def _update_learning_rates(self) -> None:
+        super()._update_learning_rates()
+        update_learning_rate(self.cost_critic.optimizer, self.lr_schedule(self._current_progress_remaining))
+
+    def _safety_critic_step(
+        self, replay: CostReplayBufferSamples, next_actions: th.Tensor, logs: dict[str, list[th.Tensor]]
+    ) -> None:
         """
-        ``gradient_steps`` updates of the entropy coefficient, the critics, the cost critic, the actor and lambda.
+        The TD step of the cost critic on the replay rows.
 
-        :param gradient_steps: Number of gradient steps.
-        :param batch_size: Minibatch size.
+        :param replay: The replay rows of the minibatch.
+        :param next_actions: ``a' ~ pi(s')`` of the Q target.
+        :param logs: Log key -> tensors of this ``train()`` call.
         """
-        self._start_train([self.cost_critic.optimizer])
-        logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        with self._update_loop():
-            for gradient_step in range(gradient_steps):
-                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-                self._check_minibatch(data)
-                if self.use_sde:
-                    self.actor.reset_noise()
-                actions_pi, log_prob = self.actor.action_log_prob(data.observations)
-                log_prob = log_prob.reshape(-1, 1)
+        cost_target = self.cost_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
+        cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(replay.observations, replay.actions)[0], cost_target)
+        self.finite_guard.step(self.cost_critic.optimizer, cost_critic_loss, "cost critic")
+        logs["train/cost_critic_loss"].append(cost_critic_loss.detach())
 
-                ent_coef, next_actions = self._entropy_and_critic_steps(data, log_prob, logs)
+    def _safety_actor_loss(
+        self, data: CostReplayBufferSamples, actions: th.Tensor, batch_size: int, logs: dict[str, list[th.Tensor]]
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param data: The replay minibatch.
+        :param actions: ``pi(s)`` on it.
+        :param batch_size: Number of rows.
+        :param logs: Log key -> tensors of this ``train()`` call.
+        :return: ``mean Q_c(s, pi(s))`` and the constraint value ``mean Q_c(s, pi(s)) - cost_limit``.
+        """
+        with frozen(self.cost_critic.parameters()):
+            cost_value = self.cost_critic(data.observations, actions)[0].mean()
+        logs["train/cost_value"].append(cost_value.detach())
+        return cost_value, cost_value - self.cost_limit
 
-                cost_target = self.cost_targets(data.costs, data.dones, data.next_observations, next_actions)
-                cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(data.observations, data.actions)[0], cost_target)
-                self._optimizer_step(self.cost_critic.optimizer, cost_critic_loss, "cost critic")
-                logs["train/cost_critic_loss"].append(cost_critic_loss.detach())
-
-                with frozen(self.cost_critic.parameters()):
-                    cost_value = self.cost_critic(data.observations, actions_pi)[0].mean()
-                actor_loss = self._sac_actor_loss(data.observations, actions_pi, log_prob, ent_coef)
-                actor_loss = actor_loss + self.lagrange.value * cost_value
-                self._actor_step(actor_loss)
-                logs["train/actor_loss"].append(actor_loss.detach())
-                logs["train/cost_value"].append(cost_value.detach())
-
-                self.lagrange.step(cost_value - self.cost_limit)
-                logs["train/lambda"].append(self.lagrange.value)
-
-                self._update_targets(gradient_step, [(self.cost_critic, self.cost_critic_target)])
-
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self._record_means(logs)
+    def _safety_targets(self) -> list[tuple[nn.Module, nn.Module]]:
+        """
+        :return: The cost critic's Polyak target.
+        """
+        return [(self.cost_critic, self.cost_critic_target)]
 
     def cost_value(self, observation: np.ndarray, n_action_samples: int = 16) -> np.ndarray:
         """
