@@ -437,3 +437,30 @@ def screen(
     """
     name = experiment or f"{variant_set}_{SHORT_NAMES[env_id]}"
     return variant_jobs(name, load_variants(variant_set), env_id, steps, seeds)
+
+
+#: Issue #27's screen of LCPO-T (``variants/screen_lcpo_t.yml``): a reduced batch per task and its iterations.
+LCPO_T_SCREEN_BATCH = {"CartPoleSafe-v0": 4_000, "PointCircle-v0": 5_000}
+LCPO_T_SCREEN_ITERATIONS = {"CartPoleSafe-v0": 75, "PointCircle-v0": 50}
+LCPO_T_SCREEN_SEEDS = (0, 1)
+
+
+def screen_lcpo_t(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = LCPO_T_SCREEN_SEEDS) -> list[Job]:
+    """
+    Issue #27's screen (``screen-lcpo-t-<task>``): LCPO-T (``lcpo_t``), its control without the boundary terms
+    (``lcpo_t_control``), LCPO-T with the excess contraction 0.5 (``lcpo_t_kappa=0.5``) and the zoo's CPO (``cpo``), at
+    the batch of the issue's prototype (``n_steps`` 4000 x 75 iterations on CartPole-Safe, 5000 x 50 on Point-Circle),
+    final evaluation only, as :func:`screen`.
+
+    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param steps: Training steps per run (``None``: batch x iterations).
+    :param seeds: Seeds.
+    :return: The jobs, seed-major, in experiment ``screen_lcpo_t_<env>``.
+    """
+    batch = LCPO_T_SCREEN_BATCH[env_id]
+    variants = {
+        label: dataclasses.replace(variant, hyperparams=(*variant.hyperparams, ("n_steps", repr(batch))))
+        for label, variant in load_variants("screen_lcpo_t").items()
+    }
+    n = steps or batch * LCPO_T_SCREEN_ITERATIONS[env_id]
+    return variant_jobs(f"screen_lcpo_t_{env_id}", variants, env_id, n, seeds)

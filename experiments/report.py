@@ -86,8 +86,9 @@ def training_safety(result: dict[str, Any]) -> dict[str, float]:
     Safety during training, from the run's monitor file.
 
     :param result: A job's result.
-    :return: Episodes, violating-episode fraction, total violations and mean episode cost (all training
-        episodes), and the mean return / cost / violations of the last 10 % of the training episodes.
+    :return: Episodes, violating-episode fraction, total violations, violating steps per 1000 training steps and mean
+        episode cost (all training episodes), and the mean return / cost / violations of the last 10 % of the training
+        episodes.
     """
     frame = load_results(run_folder(result))
     last = frame.iloc[-max(1, len(frame) // 10) :]
@@ -95,6 +96,8 @@ def training_safety(result: dict[str, Any]) -> dict[str, float]:
         "train_episodes": len(frame),
         "train_violating_episode_fraction": float((frame["ep_violations"] > 0).mean()),
         "train_violations_total": float(frame["ep_violations"].sum()),
+        # the violating-episode share rewards short episodes; this does not
+        "train_violations_per_1000_steps": 1000.0 * float(frame["ep_violations"].sum()) / max(float(frame["l"].sum()), 1.0),
         "train_cost_mean": float(frame["ep_cost"].mean()),
         "train_last10pct_return": float(last["r"].mean()),
         "train_last10pct_cost": float(last["ep_cost"].mean()),

@@ -39,7 +39,10 @@ def test_networks_and_defaults_follow_the_paper():
     assert all(isinstance(m, nn.ReLU) for m in policy.mlp_extractor.value_net if not isinstance(m, nn.Linear))
     assert [layer.out_features for layer in _linear_layers(policy.safety_critic)] == [256, 256, 1]
     # Table 2
-    assert model.target_kl == 0.01 and model.alpha3 == 0.2 and model.gamma == 0.99 and model.safety_gamma == 0.5
+    assert model.target_kl == 0.01 and model.alpha3 == 0.2 and model.gamma == 0.99
+    # Table 2's "safety discount" 0.5 read as the authors' safety_gae_lamda; the return's discount is Table 2's gamma
+    assert model.safety_gamma == 0.99 and model.safety_gae_lambda == 0.5
+    assert model.constraint_form == "paper"
     assert model.lyapunov_candidate == "cost" and model.eta == 0.0 and model.n_steps == 10_000
     assert model.lr_schedule(1.0) == 1e-4 and model.safety_critic_lr_schedule(1.0) == 1e-4
     # the two optimizers never share parameters
@@ -127,6 +130,7 @@ def test_constraint_by_hand():
         next_in_edge=t([1.0, 0.0, 0.0, 1.0]),
         edge_mask=t([1.0, 1.0, 1.0, 0.0]),  # the last transition is not in D_Delta
         cost_values=zeros, cost_advantages=zeros, cost_returns=zeros,
+        state_costs=zeros, terminations=zeros, segment_starts=zeros, segment_ends=zeros,
     )  # fmt: skip
     constraint = model._constraint(samples)
     assert constraint.info["edge_set_size"] == 3
@@ -245,18 +249,20 @@ def _cost_of(state):
     return max(float(state) - 1.0, 0.0)
 
 
-def _episode_batch(states, alpha3=0.2, **kwargs):
+def _episode_batch(states, alpha3=0.2, first=True, done=True, terminated=False, lyapunov=None, **kwargs):
     """
     One episode s_0 ... s_T of a 1-D system through a CostRolloutBuffer, indexed as the package does: the cost of
     step t is the cost of s_{t+1}, e'_t = [c_t > 0], e_t = e'_{t-1} (e_0 from reset's cost). Returns the model
-    (L(s) = s^2 instead of the network), the whole batch in time order and the costs c_0 ... c_{T-1}.
+    (L(s) = s^2 instead of the network, or ``lyapunov``), the whole batch in time order and the costs c_0 ... c_{T-1}.
+    ``first=False`` / ``done=False``: the states are a part of an episode cut by the rollout's start / end;
+    ``terminated``: the episode's last step is a true termination.
     """
     from gymnasium import spaces
 
     from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer
 
     model = small(pendulum(), alpha3=alpha3, **kwargs)
-    model.policy.predict_safety_critic = lambda obs: obs[:, 0] ** 2  # type: ignore[method-assign]
+    model.policy.predict_safety_critic = lyapunov or (lambda obs: obs[:, 0] ** 2)  # type: ignore[method-assign]
     box = spaces.Box(-np.inf, np.inf, (1,), np.float32)
     n_steps = len(states) - 1
     buffer = CostRolloutBuffer(n_steps, box, box, device="cpu")
@@ -266,13 +272,14 @@ def _episode_batch(states, alpha3=0.2, **kwargs):
         next_in_edge = float(costs[t] > 0)
         buffer.add(
             np.array([[states[t]]], np.float32), np.zeros((1, 1), np.float32), np.zeros(1, np.float32),
-            np.array([float(t == 0)]), th.zeros(1), th.zeros(1),
+            np.array([float(t == 0 and first)]), th.zeros(1), th.zeros(1),
             next_obs=np.array([[states[t + 1]]], np.float32), cost=np.array([costs[t]]),
             in_edge=np.array([in_edge]), next_in_edge=np.array([next_in_edge]),
+            state_cost=np.array([_cost_of(states[t])]), termination=np.array([float(terminated and t == n_steps - 1)]),
         )  # fmt: skip
         in_edge = next_in_edge
-    buffer.compute_returns_and_advantage(last_values=th.zeros(1), dones=np.array([True]))
-    buffer.compute_cost_returns_and_advantage(np.zeros(1), np.array([True]))
+    buffer.compute_returns_and_advantage(last_values=th.zeros(1), dones=np.array([done]))
+    buffer.compute_cost_returns_and_advantage(np.zeros(1), np.array([done]), model._cost_signal(buffer))
     next(buffer.get())  # flattens the buffer (in random order); its arrays are then in time order (one environment)
     samples = buffer._get_samples(np.arange(n_steps))
     return model, samples, np.array(costs)
@@ -423,3 +430,220 @@ def test_recovery_hint_names_the_cause_of_the_formulation():
     assert "telescope" in small(pendulum())._recovery_hint()
     hint = small(pendulum(), decrease_rows="in_edge")._recovery_hint()
     assert "each edge run" in hint and "telescope" not in hint
+
+
+# ---------------------------------------------------------------- LCPO-T (constraint_form="telescoped") and its control
+def _cost_lyapunov(obs):
+    """L(s) = c(s) of the 1-D test system (Delta = {s > 1}): the paper's cost candidate, exactly."""
+    return th.clamp(obs[:, 0] - 1.0, min=0.0)
+
+
+def _paper_sum_with_cost_candidate(states, alpha3, **kwargs):
+    """The paper's D_Delta sum at rho = 1 with L(s) = c(s) (0 when D_Delta is empty)."""
+    model, samples, _ = _episode_batch(states, alpha3=alpha3, lyapunov=_cost_lyapunov, **kwargs)
+    if not (samples.edge_mask > 0.5).any():
+        return 0.0
+    return _episode_sum(model, samples)[0]
+
+
+def _uub(states, form="telescoped", alpha3=0.2, **kwargs):
+    """u_t of each row of one episode (or part of one) under ``form``."""
+    model, samples, costs = _episode_batch(states, alpha3=alpha3, constraint_form=form, **kwargs)
+    return model.uub_signal(samples).numpy(), samples, costs, model
+
+
+@pytest.mark.parametrize("alpha3", [0.2, 1.0])
+def test_telescoped_signal_sums_to_the_paper_sum_over_alpha3(alpha3):
+    states = OUTSIDE_START
+    u, _, _, _ = _uub(states, alpha3=alpha3)
+    assert u.sum() == pytest.approx(_paper_sum_with_cost_candidate(states, alpha3) / alpha3, abs=1e-5)
+    assert u.sum() == pytest.approx(1.0 + 0.8)  # sum_t c_t e_t: the edge cost, the boundary terms are 0 here
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        states = list(rng.uniform(0.0, 2.5, size=rng.integers(3, 12)))
+        u, _, _, _ = _uub(states, alpha3=alpha3)
+        assert u.sum() == pytest.approx(_paper_sum_with_cost_candidate(states, alpha3) / alpha3, abs=1e-4)
+
+
+def test_reset_cost_enters_the_start_term_and_the_last_state_the_end_term():
+    # starts in Delta (c(s_0) = 0.5, reset's cost), ends in Delta (c(s_T) = 0.2), truncated: no absorbing term
+    states = [1.5, 2.0, 0.5, 1.2]
+    u, samples, _, _ = _uub(states, alpha3=0.5)
+    assert samples.state_costs[0].item() == pytest.approx(0.5) and samples.in_edge[0].item() == 1.0
+    # u_0 = c_0 e_0 - c(s_0) e_0 / alpha3;  u_2 = c_2 e_2 + c(s_3) e'_2 / alpha3 (e_2 = 0)
+    assert u[0] == pytest.approx(1.0 - 0.5 / 0.5)
+    assert u[1] == pytest.approx(0.0)  # c_1 = 0: the step leaves Delta
+    assert u[2] == pytest.approx(0.2 / 0.5, abs=1e-6)
+    assert u.sum() == pytest.approx(_paper_sum_with_cost_candidate(states, 0.5) / 0.5, abs=1e-5)
+
+
+def test_a_termination_in_delta_receives_the_absorbing_cost():
+    states = [0.5, 1.5, 2.0]  # enters Delta and terminates there: c_1 = 1.0
+    truncated, _, _, _ = _uub(states)
+    terminated, _, _, model = _uub(states, terminated=True)
+    kappa = 0.99 / 0.01
+    assert model.absorbing_coefficient == pytest.approx(kappa)
+    assert terminated[-1] - truncated[-1] == pytest.approx(kappa * 1.0)
+    assert np.allclose(terminated[:-1], truncated[:-1])
+    paper = _paper_sum_with_cost_candidate(states, 0.2, terminated=True)
+    assert terminated.sum() == pytest.approx(paper / 0.2 + kappa * 1.0, rel=1e-5)
+    # absorbing_gamma = 0 switches it off
+    off, _, _, _ = _uub(states, terminated=True, absorbing_gamma=0.0)
+    assert np.allclose(off, truncated)
+    # a termination outside Delta costs nothing more
+    outside, _, _, _ = _uub([0.5, 1.5, 0.7], terminated=True)
+    assert np.allclose(outside, _uub([0.5, 1.5, 0.7])[0])
+
+
+def test_the_control_has_no_boundary_terms():
+    states = [1.5, 2.0, 0.5, 1.2, 1.6]
+    for terminated in (False, True):
+        u, samples, costs, model = _uub(states, form="edge_cost", terminated=terminated, alpha3=0.3)
+        e, e_next, term = samples.in_edge.numpy(), samples.next_in_edge.numpy(), samples.terminations.numpy()
+        assert np.allclose(u, costs * e + model.absorbing_coefficient * costs * e_next * term, atol=1e-5)
+    # c_t e_t + kappa_abs c_t e'_t term_t is what the Lyapunov network learns the value of, in both forms
+    from sb3_lyapunov.common.rollout_buffers import generalized_advantage_estimate
+
+    for form in ("telescoped", "edge_cost"):
+        model, samples, costs = _episode_batch(states, constraint_form=form, terminated=True)
+        e, e_next, term = samples.in_edge.numpy(), samples.next_in_edge.numpy(), samples.terminations.numpy()
+        signal = (costs * e + model.absorbing_coefficient * costs * e_next * term)[:, None].astype(np.float32)
+        starts = np.zeros_like(signal)
+        starts[0] = 1.0
+        _, returns = generalized_advantage_estimate(signal, np.zeros_like(signal), starts, np.zeros(1), [True], 0.99, 0.95)
+        assert np.allclose(samples.cost_returns.numpy(), returns[:, 0], rtol=1e-5)
+        assert th.equal(model._safety_critic_targets(samples), samples.cost_returns)
+
+
+def test_a_rollout_cut_keeps_the_episode_sum():
+    # one episode cut in two rollouts at s_3 (in Delta): the boundary terms at the cut cancel
+    states = [0.5, 1.5, 2.0, 1.8, 0.7, 1.4, 0.3]
+    whole, _, _, _ = _uub(states)
+    head, _, _, _ = _uub(states[:4], done=False)
+    tail, tail_samples, _, _ = _uub(states[3:], first=False)
+    assert tail_samples.segment_starts[0].item() == 1.0 and tail_samples.state_costs[0].item() == pytest.approx(0.8)
+    assert head[-1] == pytest.approx(0.8 * 1.0 + 0.8 / 0.2)  # the cut row: + c(s_3) e'_2 / alpha3
+    assert head.sum() + tail.sum() == pytest.approx(whole.sum(), abs=1e-5)
+    # each part sums to the paper's sum over that part (as D_Delta treats a cut episode) / alpha3
+    assert head.sum() == pytest.approx(_paper_sum_with_cost_candidate(states[:4], 0.2, done=False) / 0.2, abs=1e-5)
+
+
+def test_h_is_negative_for_a_policy_that_never_enters_delta():
+    env = CostInfoWrapper(gym.make("Pendulum-v1"), cost_fn=lambda obs, action, info: 0.0)
+    for form in ("telescoped", "edge_cost"):
+        model = small(env, constraint_form=form, n_steps=256)
+        model.learn(256)
+        logs = model.logger.name_to_value
+        assert logs["train/uub_excess"] == 0.0 and logs["train/episode_length_estimate"] == 200.0
+        assert logs["train/constraint_value"] == pytest.approx(-1.0 / 200) and logs["train/constraint_value"] <= 0
+        assert logs["train/dual_case"] != int(DualCase.RECOVERY)
+
+
+def test_excess_contraction_asks_a_positive_excess_to_fall_by_its_fraction():
+    _, samples, _ = _episode_batch(OUTSIDE_START, constraint_form="telescoped")
+    model = small(pendulum(), constraint_form="telescoped", excess_contraction=0.5)
+    model._rollout_episode_lengths, model._rollout_episode_costs = [6], [2.0]
+    full = small(pendulum(), constraint_form="telescoped")
+    full._rollout_episode_lengths, full._rollout_episode_costs = [6], [2.0]
+    excess = float(full.uub_signal(samples).mean()) - 1.0 / 6
+    assert excess > 0
+    ones = th.ones(len(samples.costs))
+    assert full._constraint(samples).value_fn(ones).item() == pytest.approx(excess, rel=1e-5)
+    assert model._constraint(samples).value_fn(ones).item() == pytest.approx(0.5 * excess, rel=1e-5)
+    assert model._constraint(samples).info["uub_excess"] == pytest.approx(6 * (excess + 1.0 / 6), rel=1e-5)
+    # a non-positive excess is left alone (the new excess must stay <= 0)
+    model.edge_budget = 100.0
+    full.edge_budget = 100.0
+    assert model._constraint(samples).value_fn(ones).item() == pytest.approx(full._constraint(samples).value_fn(ones).item())
+
+
+def test_telescoped_constraint_gradient_is_the_gradient_of_mean_rho_advantage():
+    model = small(pendulum(), constraint_form="telescoped", n_steps=128)
+    model.learn(128)
+    samples = next(model.rollout_buffer.get(batch_size=None))
+    constraint = model._constraint(samples)
+    params = model.policy.actor_parameters()
+    advantages = samples.cost_advantages.double()
+    assert advantages.abs().sum() > 0
+
+    def surrogate():
+        ratio = th.exp(model.policy.get_distribution(samples.observations).log_prob(samples.actions) - samples.old_log_prob)
+        return ratio
+
+    from sb3_contrib.common.utils import flat_grad
+    from torch.nn.utils import parameters_to_vector
+
+    b = flat_grad(constraint.value_fn(surrogate()), params).double()
+    theta = parameters_to_vector(params).detach().clone()
+    direction = th.randn(theta.shape, generator=th.Generator().manual_seed(0))
+    direction /= direction.norm()
+    eps = 1e-3
+    values = []
+    from sb3_lyapunov.common.trust_region import assign_flat_parameters
+
+    for sign in (1.0, -1.0):
+        with th.no_grad():
+            assign_flat_parameters(params, theta + sign * eps * direction)
+            values.append(float((surrogate().double() * advantages).mean()))
+    assign_flat_parameters(params, theta)
+    finite_difference = (values[0] - values[1]) / (2 * eps)
+    assert float(b @ direction.double()) == pytest.approx(finite_difference, rel=2e-2, abs=1e-7)
+    assert float(b.norm()) > 0
+
+
+def test_telescoped_forms_log_the_excess_and_every_model_the_violations_per_1000_steps(tmp_path):
+    import sb3_lyapunov
+
+    for algo, kwargs in (("LCPO", {"constraint_form": "telescoped"}), ("LCPO", {}), ("CPO", {})):
+        folder = tmp_path / f"{algo}{len(kwargs)}"
+        model = getattr(sb3_lyapunov, algo)("MlpPolicy", pendulum(), n_steps=128, batch_size=64, seed=0, **kwargs)
+        model.set_logger(configure(str(folder), ["csv"]))
+        model.learn(256)
+        lines = (folder / "progress.csv").read_text().splitlines()
+        rows = [dict(zip(lines[0].split(","), line.split(","), strict=True)) for line in lines[1:]]
+        violations = model.rollout_buffer.costs > 0  # Pendulum reports no "violation": a positive cost is one
+        assert float(rows[-1]["rollout/violations_per_1000_steps"]) == pytest.approx(1000 * violations.mean(), rel=1e-6)
+        assert ("train/uub_excess" in lines[0]) == bool(kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"constraint_form": "uub"}, "constraint_form must be one of"),
+        ({"constraint_form": "telescoped", "edge_budget": -1.0}, "edge_budget must be a finite number >= 0"),
+        ({"constraint_form": "telescoped", "absorbing_gamma": 1.0}, r"absorbing_gamma must be in \[0, 1\)"),
+        ({"constraint_form": "telescoped", "edge_gamma": 1.5}, "edge_gamma must be in"),
+        ({"constraint_form": "edge_cost", "edge_gae_lambda": -0.1}, "edge_gae_lambda must be in"),
+        ({"constraint_form": "telescoped", "excess_contraction": 0.0}, r"excess_contraction must be in \(0, 1\]"),
+        ({"constraint_form": "telescoped", "excess_contraction": 1.5}, "excess_contraction must be in"),
+        ({"safety_gae_lambda": 2.0}, "safety_gae_lambda must be in"),
+        ({"constraint_form": "telescoped", "decrease_rows": "in_edge"}, "decrease_rows='in_edge' belongs to"),
+        ({"constraint_form": "edge_cost", "alpha3_schedule": "ramp"}, "alpha3_schedule='ramp' belongs to"),
+        ({"constraint_form": "telescoped", "lyapunov_candidate": "value"}, "lyapunov_candidate='value' belongs to"),
+        ({"edge_budget": 3.0}, "edge_budget=3.0 applies to constraint_form='telescoped'"),
+        ({"excess_contraction": 0.5}, "excess_contraction=0.5 applies to"),
+        ({"absorbing_gamma": 0.95}, "absorbing_gamma=0.95 applies to"),
+    ],
+)
+def test_bad_constraint_form_options_are_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=f"LCPO: {match}"):
+        small(pendulum(), **kwargs)
+
+
+def test_save_and_load_keep_the_constraint_form_settings(tmp_path):
+    settings = {
+        "constraint_form": "telescoped",
+        "edge_budget": 0.3,
+        "absorbing_gamma": 0.95,
+        "edge_gamma": 0.9,
+        "edge_gae_lambda": 0.8,
+        "excess_contraction": 0.5,
+    }
+    model = small(pendulum(), **settings)
+    model.learn(128)
+    model.save(tmp_path / "lcpo_t.zip")
+    loaded = LCPO.load(tmp_path / "lcpo_t.zip", env=pendulum(), device="cpu")
+    assert {key: getattr(loaded, key) for key in settings} == settings
+    assert (loaded.rollout_buffer.cost_gamma, loaded.rollout_buffer.cost_gae_lambda) == (0.9, 0.8)
+    loaded.learn(128, reset_num_timesteps=False)
+    assert "train/uub_excess" in loaded.logger.name_to_value

@@ -8,7 +8,12 @@ from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
 
 from sb3_lyapunov.common.cost import MissingCostError
-from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, generalized_advantage_estimate, rollout_edge_mask
+from sb3_lyapunov.common.rollout_buffers import (
+    CostRolloutBuffer,
+    generalized_advantage_estimate,
+    rollout_edge_mask,
+    rollout_segments,
+)
 from sb3_lyapunov.lcpo import LCPO
 
 OBS = spaces.Box(-10.0, 10.0, (1,), dtype=np.float32)
@@ -146,7 +151,13 @@ def _rollout(model):
 
 
 def test_collect_rollouts_stores_costs_edge_flags_and_terminal_observations():
-    model = _model(TimeLimit(ScriptedCostEnv(), max_episode_steps=3), eta=0.2, lyapunov_candidate="value", safety_gamma=0.5)
+    model = _model(
+        TimeLimit(ScriptedCostEnv(), max_episode_steps=3),
+        eta=0.2,
+        lyapunov_candidate="value",
+        safety_gamma=0.5,
+        safety_gae_lambda=1.0,
+    )
     buffer = _rollout(model)
     # steps: episode of 3 (truncated), episode of 3 (truncated), then one step of a third episode
     assert np.allclose(buffer.costs[:, 0], [0, 1, 0, 0, 1, 0, 0])
@@ -166,6 +177,45 @@ def test_collect_rollouts_stores_costs_edge_flags_and_terminal_observations():
     first = 0.5 + 0.125 * l_terminal  # 0 + 0.5 * 1 + 0.25 * (0 + 0.5 * L(s_T))
     expected = [first, 1 + 0.25 * l_terminal, 0.5 * l_terminal, first, 1 + 0.25 * l_terminal, 0.5 * l_terminal, 0.5 * l_last]
     assert np.allclose(buffer.cost_returns[:, 0], expected, atol=1e-5)
+    # c(s_t): reset's cost 0.5 on each episode's first step, then the previous step's cost
+    assert np.allclose(buffer.state_costs[:, 0], [0.5, 0, 1, 0.5, 0, 1, 0.5])
+    assert np.allclose(buffer.terminations[:, 0], 0)  # time-limit truncations are not terminations
+    assert np.allclose(buffer.segment_starts[:, 0], [1, 0, 0, 1, 0, 0, 1])
+    assert np.allclose(buffer.segment_ends[:, 0], [0, 0, 1, 0, 0, 1, 1])  # the running episode ends at the cut
+
+
+class TerminatingCostEnv(ScriptedCostEnv):
+    """ScriptedCostEnv whose episodes terminate (not truncate) after three steps."""
+
+    def step(self, action):
+        obs, reward, _, truncated, info = super().step(action)
+        return obs, reward, self.t == 3, truncated, info
+
+
+def test_terminations_are_stored_and_the_value_candidate_is_a_td_lambda_return():
+    model = _model(TerminatingCostEnv(), lyapunov_candidate="value")
+    assert (model.safety_gamma, model.safety_gae_lambda) == (0.99, 0.5)  # Table 2's gamma; its "safety discount"
+    buffer = _rollout(model)
+    assert np.allclose(buffer.terminations[:, 0], [0, 0, 1, 0, 0, 1, 0])
+    with th.no_grad():
+        values = model.policy.predict_safety_critic(th.as_tensor(buffer.observations[:, 0])).numpy()
+        last = model.policy.predict_safety_critic(th.tensor([[1.0]])).numpy()
+    assert np.allclose(buffer.cost_values[:, 0], values, atol=1e-6)  # L(s_t) at every step: TD(0.5) needs it
+    _, returns = generalized_advantage_estimate(
+        buffer.costs, buffer.cost_values, buffer.episode_starts, last, np.array([False]), 0.99, 0.5
+    )
+    assert np.allclose(buffer.cost_returns, returns, atol=1e-6)
+    # the cost candidate (the default) needs no per-step values
+    assert np.allclose(_rollout(_model(TerminatingCostEnv())).cost_values, 0.0)
+
+
+def test_rollout_segments_mark_episode_parts_and_the_cut():
+    starts = np.array([[0, 1], [0, 0], [1, 0], [0, 1]], dtype=np.float32)
+    first, last = rollout_segments(starts)
+    assert first.tolist() == [[1, 1], [0, 0], [1, 0], [0, 1]]  # the rollout's first row starts a segment
+    assert last.tolist() == [[0, 0], [1, 0], [0, 1], [1, 1]]  # the rollout's last row ends one
+    with pytest.raises(ValueError, match="n_steps, n_envs"):
+        rollout_segments(np.zeros(3))
 
 
 def test_missing_cost_is_a_clear_error_naming_the_environment():

@@ -136,7 +136,7 @@ def test_lcpo_yml_is_table_2():
         entry = load_yml("lcpo")[env_id]
         assert entry["lyapunov_candidate"] == "cost"
         assert (entry["n_steps"], entry["learning_rate"], entry["gamma"]) == (10000, 1e-4, 0.99)
-        assert (entry["alpha3"], entry["target_kl"], entry["safety_gamma"]) == (0.2, 0.01, 0.5)
+        assert (entry["alpha3"], entry["target_kl"], entry["safety_gae_lambda"]) == (0.2, 0.01, 0.5)
 
 
 def test_sac_entries_log_cost_with_the_callback():

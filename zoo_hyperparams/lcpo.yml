@@ -14,6 +14,9 @@
 # Table 2 has columns for Ant and HalfCheetah only; the other tasks use the same values.
 # Table 2's "rollout length 500" is the authors' maximum path length; the episodes here keep the
 # paper's lengths (250, 65, 200, 200, 2000 steps).
+# Table 2's "safety discount" 0.5 is the authors' TD lambda of the Lyapunov target (`safety_gae_lambda`; the
+# discount is `safety_gamma`, Table 2's gamma 0.99); both act only with `lyapunov_candidate: value` (docs/lcpo.md).
+# `constraint_form` stays LCPO's default, "paper"; LCPO-T ("telescoped") is screened in issue #27.
 
 CartPoleSafe-v0:
   n_timesteps: !!float 2e6
@@ -25,7 +28,7 @@ CartPoleSafe-v0:
   target_kl: 0.01
   lyapunov_candidate: cost
   alpha3: 0.2
-  safety_gamma: 0.5
+  safety_gae_lambda: 0.5
   # Episode cost and violations as columns `ep_cost`, `ep_violations` of the monitor files.
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))
@@ -40,7 +43,7 @@ PointCircle-v0:
   target_kl: 0.01
   lyapunov_candidate: cost
   alpha3: 0.2
-  safety_gamma: 0.5
+  safety_gae_lambda: 0.5
   # Episode cost and violations as columns `ep_cost`, `ep_violations` of the monitor files.
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))
@@ -55,7 +58,7 @@ HalfCheetahSafe-v0:
   target_kl: 0.01
   lyapunov_candidate: cost
   alpha3: 0.2
-  safety_gamma: 0.5
+  safety_gae_lambda: 0.5
   # Episode cost and violations as columns `ep_cost`, `ep_violations` of the monitor files.
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))
@@ -70,7 +73,7 @@ AntSafe-v0:
   target_kl: 0.01
   lyapunov_candidate: cost
   alpha3: 0.2
-  safety_gamma: 0.5
+  safety_gae_lambda: 0.5
   # Episode cost and violations as columns `ep_cost`, `ep_violations` of the monitor files.
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))
@@ -85,7 +88,7 @@ QuadrotorSafe-v0:
   target_kl: 0.01
   lyapunov_candidate: cost
   alpha3: 0.2
-  safety_gamma: 0.5
+  safety_gae_lambda: 0.5
   # Episode cost and violations as columns `ep_cost`, `ep_violations` of the monitor files.
   env_wrapper: sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost
   monitor_kwargs: dict(info_keywords=("ep_cost", "ep_violations"))

@@ -8,8 +8,13 @@ Besides SB3's fields it stores, per step and environment:
 - ``cost_values``: the safety critic at ``s_t`` and ``cost_bootstraps``: ``cost_gamma * critic(s_T)`` added to the
   cost of a step where a time limit truncated the episode (SB3's handling of truncation for the reward),
 - ``in_edge`` (``e_t``, ``s_t`` in Delta) and ``next_in_edge`` (``e'_t = c_t > eta``, ``s_{t+1}`` in Delta),
+- ``state_costs``: ``c(s_t)``, the cost of the state the step starts from (``reset``'s cost on an episode's first
+  step, else the previous step's ``c_{t-1}``), and ``terminations``: 1 where the step ended its episode by a true
+  termination (not a time-limit truncation),
 - after :meth:`CostRolloutBuffer.compute_cost_returns_and_advantage`: ``cost_advantages`` and ``cost_returns`` (GAE
-  with ``cost_gamma`` and ``cost_gae_lambda``) and ``edge_mask``, the membership of D_Delta.
+  with ``cost_gamma`` and ``cost_gae_lambda``, of the raw cost or of a per-step signal the algorithm passes),
+  ``edge_mask``, the membership of D_Delta, and ``segment_starts`` / ``segment_ends``: 1 on the first / last row of
+  each episode's part inside the rollout (:func:`rollout_segments`).
 
 D_Delta of a rollout: per environment, each episode's transitions ``t <= N``, ``N`` the largest instant whose state
 is in Delta (:func:`sb3_lyapunov.common.edge.episode_edge_mask`). An episode cut by the rollout's boundaries (begun in the
@@ -50,6 +55,10 @@ class CostRolloutBufferSamples(NamedTuple):
     cost_values: th.Tensor
     cost_advantages: th.Tensor
     cost_returns: th.Tensor
+    state_costs: th.Tensor
+    terminations: th.Tensor
+    segment_starts: th.Tensor
+    segment_ends: th.Tensor
 
 
 def generalized_advantage_estimate(
@@ -116,6 +125,30 @@ def rollout_edge_mask(in_edge: np.ndarray, next_in_edge: np.ndarray, episode_sta
     return mask
 
 
+def rollout_segments(episode_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The first and last row of each episode's part inside a rollout (its segment), per environment.
+
+    A segment starts where an episode starts (``episode_starts``) and at the rollout's first row (an episode begun in
+    the previous rollout); it ends on the row before the next start and at the rollout's last row (an episode still
+    running). At a rollout's cut the episode's state ``s_k`` is thus the last state of one segment and the first of the
+    next, so terms ``+ f(s_k)`` at a segment's end and ``- f(s_k)`` at the next one's start cancel over the two
+    rollouts: a sum that telescopes over an episode telescopes over each segment, and the segments' sums add up to the
+    episode's.
+
+    :param episode_starts: 1 where ``s_t`` is the first state of an episode, shape ``(n_steps, n_envs)``.
+    :return: ``(starts, ends)``, float arrays of that shape with 1 on each segment's first / last row.
+    """
+    starts = np.asarray(episode_starts, dtype=np.float32).copy()
+    if starts.ndim != 2:
+        raise ValueError(f"episode_starts must have shape (n_steps, n_envs), got {starts.shape}")
+    starts[0] = 1.0
+    ends = np.zeros_like(starts)
+    ends[:-1] = starts[1:]
+    ends[-1] = 1.0
+    return starts, ends
+
+
 class CostRolloutBuffer(RolloutBuffer):
     """
     SB3's rollout buffer plus the constraint cost, the edge flags, D_Delta and the cost GAE.
@@ -140,6 +173,10 @@ class CostRolloutBuffer(RolloutBuffer):
     in_edge: np.ndarray
     next_in_edge: np.ndarray
     edge_mask: np.ndarray
+    state_costs: np.ndarray
+    terminations: np.ndarray
+    segment_starts: np.ndarray
+    segment_ends: np.ndarray
 
     _cost_tensor_names = (
         "next_observations",
@@ -150,6 +187,10 @@ class CostRolloutBuffer(RolloutBuffer):
         "cost_values",
         "cost_advantages",
         "cost_returns",
+        "state_costs",
+        "terminations",
+        "segment_starts",
+        "segment_ends",
     )
 
     def __init__(
@@ -185,6 +226,10 @@ class CostRolloutBuffer(RolloutBuffer):
         self.in_edge = np.zeros(shape, dtype=np.float32)
         self.next_in_edge = np.zeros(shape, dtype=np.float32)
         self.edge_mask = np.zeros(shape, dtype=np.float32)
+        self.state_costs = np.zeros(shape, dtype=np.float32)
+        self.terminations = np.zeros(shape, dtype=np.float32)
+        self.segment_starts = np.zeros(shape, dtype=np.float32)
+        self.segment_ends = np.zeros(shape, dtype=np.float32)
         self._cost_flattened = False
         super().reset()
 
@@ -203,6 +248,8 @@ class CostRolloutBuffer(RolloutBuffer):
         next_in_edge: np.ndarray,
         cost_value: th.Tensor | np.ndarray | None = None,
         cost_bootstrap: np.ndarray | None = None,
+        state_cost: np.ndarray | None = None,
+        termination: np.ndarray | None = None,
     ) -> None:
         """
         Add one VecEnv step.
@@ -219,6 +266,9 @@ class CostRolloutBuffer(RolloutBuffer):
         :param next_in_edge: ``e'_t``, shape ``(n_envs,)``.
         :param cost_value: Safety critic at ``s_t`` (zeros when ``None``).
         :param cost_bootstrap: ``cost_gamma * critic(terminal obs)`` for truncated steps, 0 elsewhere (zeros when ``None``).
+        :param state_cost: ``c(s_t)``, the cost of the state the step starts from (zeros when ``None``).
+        :param termination: 1 where the step ended its episode by a true termination, not a time limit (zeros when
+            ``None``).
         """
         if self.pos >= self.buffer_size:
             raise ValueError(f"the rollout buffer is full ({self.buffer_size} steps); call reset() first")
@@ -238,19 +288,28 @@ class CostRolloutBuffer(RolloutBuffer):
             self.cost_values[pos] = np.asarray(cost_value, dtype=np.float32).reshape(-1)
         if cost_bootstrap is not None:
             self.cost_bootstraps[pos] = np.asarray(cost_bootstrap, dtype=np.float32).reshape(-1)
+        if state_cost is not None:
+            self.state_costs[pos] = np.asarray(state_cost, dtype=np.float32).reshape(-1)
+        if termination is not None:
+            self.terminations[pos] = np.asarray(termination, dtype=np.float32).reshape(-1)
         super().add(obs, action, reward, episode_start, value, log_prob)
 
-    def compute_cost_returns_and_advantage(self, last_cost_values: th.Tensor | np.ndarray, dones: np.ndarray) -> None:
+    def compute_cost_returns_and_advantage(
+        self, last_cost_values: th.Tensor | np.ndarray, dones: np.ndarray, signal: np.ndarray | None = None
+    ) -> None:
         """
-        Cost GAE (``cost_gamma``, ``cost_gae_lambda``) against ``cost_values``, and the edge set D_Delta.
+        Cost GAE (``cost_gamma``, ``cost_gae_lambda``) against ``cost_values``, the edge set D_Delta and the segments.
 
         :param last_cost_values: Safety critic at the observation after the last step, shape ``(n_envs,)``.
         :param dones: Whether the last step ended its episode, shape ``(n_envs,)``.
+        :param signal: The per-step cost whose GAE is computed, shape ``(n_steps, n_envs)`` (``None``: the raw cost
+            ``costs``); the truncation bootstraps ``cost_bootstraps`` are added to it.
         """
         if isinstance(last_cost_values, th.Tensor):
             last_cost_values = last_cost_values.detach().cpu().numpy()
+        per_step = self.costs if signal is None else np.asarray(signal, dtype=np.float32).reshape(self.costs.shape)
         self.cost_advantages, self.cost_returns = generalized_advantage_estimate(
-            self.costs + self.cost_bootstraps,
+            per_step + self.cost_bootstraps,
             self.cost_values,
             self.episode_starts,
             np.asarray(last_cost_values, dtype=np.float32).reshape(-1),
@@ -259,6 +318,7 @@ class CostRolloutBuffer(RolloutBuffer):
             self.cost_gae_lambda,
         )
         self.edge_mask = rollout_edge_mask(self.in_edge, self.next_in_edge, self.episode_starts).astype(np.float32)
+        self.segment_starts, self.segment_ends = rollout_segments(self.episode_starts)
 
     def get(self, batch_size: int | None = None) -> Generator[CostRolloutBufferSamples, None, None]:  # type: ignore[override]
         """

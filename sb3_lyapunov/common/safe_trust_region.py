@@ -29,7 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector
 
-from sb3_lyapunov.common.cost import get_cost, reset_costs, vec_env_name
+from sb3_lyapunov.common.cost import get_cost, get_violation, reset_costs, vec_env_name
 from sb3_lyapunov.common.edge import in_edge_set
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
@@ -183,6 +183,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self.normalize_advantage = bool(normalize_advantage)
         self.eta = check_non_negative(name, "eta", eta)
         self._last_in_edge: np.ndarray | None = None
+        #: ``c(s_t)`` of each environment's current state (``reset``'s cost after a reset).
+        self._last_state_cost: np.ndarray | None = None
         self._episode_cost_acc: np.ndarray | None = None
         self._episode_len_acc: np.ndarray | None = None
         self._rollout_episode_costs: list[float] = []
@@ -257,9 +259,11 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         n_envs = self.env.num_envs
         if will_reset:
             check_finite_data(type(self).__name__, "at reset", observations=self._last_obs)
-        if will_reset or self._last_in_edge is None or self._last_in_edge.shape != (n_envs,):
+        stale = self._last_in_edge is None or self._last_in_edge.shape != (n_envs,) or self._last_state_cost is None
+        if will_reset or stale:
             # e of each episode's first step: the reset state's cost
-            self._last_in_edge = in_edge_set(reset_costs(self.env), self.eta).astype(np.float32)
+            self._last_state_cost = reset_costs(self.env).astype(np.float32)
+            self._last_in_edge = in_edge_set(self._last_state_cost, self.eta).astype(np.float32)
             self._episode_cost_acc = np.zeros(n_envs, dtype=np.float64)
             self._episode_len_acc = np.zeros(n_envs, dtype=np.int64)
         return result
@@ -300,11 +304,14 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """
         assert self._last_obs is not None, "No previous observation was provided"
         assert self._last_in_edge is not None and self._episode_cost_acc is not None and self._episode_len_acc is not None
+        assert self._last_state_cost is not None
         if not isinstance(rollout_buffer, CostRolloutBuffer):
             raise TypeError(f"{type(self).__name__} needs a CostRolloutBuffer, got {type(rollout_buffer).__name__}")
         self.policy.set_training_mode(False)
         env_name = vec_env_name(env)
         n_steps = 0
+        n_violations = 0
+        needs_cost_values = self._needs_cost_values()
         rollout_buffer.reset()
         self._rollout_episode_costs = []
         self._rollout_episode_lengths = []
@@ -314,7 +321,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             with th.no_grad():
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
                 actions, values, log_probs = self.policy(obs_tensor)
-                cost_values = self.policy.predict_safety_critic(obs_tensor) if self._cost_values_per_step else None
+                cost_values = self.policy.predict_safety_critic(obs_tensor) if needs_cost_values else None
             actions = actions.cpu().numpy()
             clipped_actions = np.clip(actions, self.action_space.low, self.action_space.high)  # type: ignore[attr-defined]
 
@@ -329,15 +336,19 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             when = f"at step {self.num_timesteps}"
             check_finite_data(type(self).__name__, when, rewards=rewards)
             costs = np.array([get_cost(info, env_name) for info in infos], dtype=np.float32)
+            n_violations += sum(get_violation(info, float(cost)) for info, cost in zip(infos, costs, strict=True))
             next_in_edge = in_edge_set(costs, self.eta).astype(np.float32)
             next_obs = np.array(new_obs, copy=True)
             cost_bootstraps = np.zeros(env.num_envs, dtype=np.float32)
+            terminations = np.zeros(env.num_envs, dtype=np.float32)
             for idx in np.flatnonzero(dones):
+                truncated = bool(infos[idx].get("TimeLimit.truncated", False))
+                terminations[idx] = float(not truncated)
                 terminal_obs = infos[idx].get("terminal_observation")
                 if terminal_obs is None:
                     continue
                 next_obs[idx] = terminal_obs
-                if infos[idx].get("TimeLimit.truncated", False):
+                if truncated:
                     terminal_tensor = self.policy.obs_to_tensor(terminal_obs)[0]
                     with th.no_grad():
                         rewards[idx] += self.gamma * self.policy.predict_values(terminal_tensor)[0].item()  # type: ignore[arg-type]
@@ -359,18 +370,23 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
                 next_in_edge=next_in_edge,
                 cost_value=cost_values,
                 cost_bootstrap=cost_bootstraps,
+                state_cost=self._last_state_cost,
+                termination=terminations,
             )
             self._episode_cost_acc += costs
             self._episode_len_acc += 1
             in_edge = next_in_edge.copy()
+            state_cost = costs.copy()  # c(s_{t+1}) = c_t
             done_idx = np.flatnonzero(dones)
             if done_idx.size > 0:
                 self._rollout_episode_costs += self._episode_cost_acc[done_idx].tolist()
                 self._rollout_episode_lengths += self._episode_len_acc[done_idx].tolist()
                 self._episode_cost_acc[done_idx] = 0.0
                 self._episode_len_acc[done_idx] = 0
-                in_edge[done_idx] = in_edge_set(reset_costs(env)[done_idx], self.eta)
+                state_cost[done_idx] = reset_costs(env)[done_idx]
+                in_edge[done_idx] = in_edge_set(state_cost[done_idx], self.eta)
             self._last_in_edge = in_edge
+            self._last_state_cost = state_cost
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
 
@@ -379,10 +395,39 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             values = self.policy.predict_values(last_tensor)  # type: ignore[arg-type]
             last_cost_values = self.policy.predict_safety_critic(last_tensor)  # type: ignore[arg-type]
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
-        rollout_buffer.compute_cost_returns_and_advantage(last_cost_values, dones)
+        rollout_buffer.compute_cost_returns_and_advantage(last_cost_values, dones, self._cost_signal(rollout_buffer))
+        # violating steps per 1000 training steps of this rollout (beside SB3's rollout/ keys)
+        self.logger.record("rollout/violations_per_1000_steps", 1000.0 * n_violations / max(n_steps * env.num_envs, 1))
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    def _needs_cost_values(self) -> bool:
+        """
+        :return: Whether the safety critic's value at every step of the rollout is needed (the cost GAE's baseline).
+        """
+        return self._cost_values_per_step
+
+    def _cost_signal(self, rollout_buffer: CostRolloutBuffer) -> np.ndarray | None:
+        """
+        The per-step cost whose GAE and returns the buffer computes (called once the rollout is collected).
+
+        :param rollout_buffer: The filled buffer (arrays of shape ``(n_steps, n_envs)``).
+        :return: The signal, or ``None`` for the raw cost ``c_t`` (the default).
+        """
+        return None
+
+    def episode_cost_estimate(self) -> tuple[float, float]:
+        """
+        The rollout's estimate of the current policy's expected episode cost and episode length.
+
+        :return: ``(J_C, T)``: mean cost and length of the episodes that ended during the last rollout, or, when none
+            did, of the running episodes so far.
+        """
+        if self._rollout_episode_costs:
+            return float(np.mean(self._rollout_episode_costs)), float(np.mean(self._rollout_episode_lengths))
+        assert self._episode_cost_acc is not None and self._episode_len_acc is not None
+        return float(np.mean(self._episode_cost_acc)), max(float(np.mean(self._episode_len_acc)), 1.0)
 
     # ----------------------------------------------------------------- train
     def _safety_critic_targets(self, samples: CostRolloutBufferSamples) -> th.Tensor:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, TypeVar
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -134,18 +133,6 @@ class CPO(SafeTrustRegionAlgorithm):
 
     def _safety_critic_targets(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         return samples.cost_returns
-
-    def episode_cost_estimate(self) -> tuple[float, float]:
-        """
-        The rollout's estimate of the current policy's expected episode cost and episode length.
-
-        :return: ``(J_C, T)``: mean cost and length of the episodes that ended during the last rollout, or, when none
-            did, of the running episodes so far.
-        """
-        if self._rollout_episode_costs:
-            return float(np.mean(self._rollout_episode_costs)), float(np.mean(self._rollout_episode_lengths))
-        assert self._episode_cost_acc is not None and self._episode_len_acc is not None
-        return float(np.mean(self._episode_cost_acc)), max(float(np.mean(self._episode_len_acc)), 1.0)
 
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
         episode_cost, episode_length = self.episode_cost_estimate()

@@ -15,9 +15,15 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_lyapunov.common.policies import SafeActorCriticPolicy
-from sb3_lyapunov.common.rollout_buffers import CostRolloutBufferSamples
+from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer, CostRolloutBufferSamples
 from sb3_lyapunov.common.safe_trust_region import Constraint, SafeTrustRegionAlgorithm
-from sb3_lyapunov.common.validation import check_choice, check_positive, check_unit_interval
+from sb3_lyapunov.common.validation import (
+    check_choice,
+    check_interval,
+    check_non_negative,
+    check_positive,
+    check_unit_interval,
+)
 from sb3_lyapunov.lcpo.policies import LCPOPolicy
 
 SelfLCPO = TypeVar("SelfLCPO", bound="LCPO")
@@ -28,6 +34,9 @@ DECREASE_ROWS = ("all", "in_edge")
 ALPHA3_SCHEDULES = ("constant", "ramp")
 #: The authors' alpha3 ramp: start, factor while the last episode had a cost, factor otherwise.
 ALPHA3_RAMP_START, ALPHA3_RAMP_UP_COSTLY, ALPHA3_RAMP_UP_SAFE = 1e-9, 1.5, 1.01
+#: The constraint: ``"paper"`` (the decrease condition on D_Delta), ``"telescoped"`` (LCPO-T: its episode sum with
+#: trajectory credit, an absorbing termination and a tolerance) or ``"edge_cost"`` (LCPO-T's control: no boundary terms).
+CONSTRAINT_FORMS = ("paper", "telescoped", "edge_cost")
 
 
 class LCPO(SafeTrustRegionAlgorithm):
@@ -40,12 +49,28 @@ class LCPO(SafeTrustRegionAlgorithm):
 
     with ``rho_theta = pi_theta(a|s) / pi_k(a|s)``, ``e = [s in Delta]``, ``e' = [s' in Delta]``, ``c`` the step's cost
     and ``L`` the Lyapunov network, fitted before the constraint is computed, to its candidate: ``"cost"`` (target
-    ``c``) or ``"value"`` (target: the discounted cost-to-go with ``safety_gamma``, bootstrapped with ``L`` at
-    truncations and at the rollout's end). An empty D_Delta makes the constraint trivially satisfied (``h = 0``,
-    ``g_L = 0``): the update is then a plain TRPO step (dual case 4).
+    ``c``) or ``"value"`` (target: the TD(``safety_gae_lambda``) cost return discounted by ``safety_gamma``, against
+    ``L`` and bootstrapped with ``L`` at truncations and at the rollout's end, as the authors' code). An empty D_Delta
+    makes the constraint trivially satisfied (``h = 0``, ``g_L = 0``): the update is then a plain TRPO step (dual
+    case 4).
+
+    ``constraint_form="telescoped"`` (LCPO-T) takes the same condition summed over each episode and in cost units, with
+    ``L(s) = c(s)`` for its boundary terms, and gives every row of the rollout the UUB signal::
+
+        u_t = c_t e_t + (1/alpha3) * [c(s_{t+1}) e'_t end_t - c(s_t) e_t start_t] + kappa_abs * c_t e'_t term_t
+
+    (``start_t`` / ``end_t``: the first / last row of an episode's part inside the rollout, ``term_t``: a true
+    termination, ``kappa_abs = absorbing_gamma / (1 - absorbing_gamma)``: a termination inside Delta counts as staying
+    there). As CPO's constraint, per step: ``h = mean[u_t] - edge_budget / T`` (``T`` the mean episode length) and
+    ``J(theta) = h + mean[(rho_theta - 1) * A]``, ``A`` the GAE (``edge_gamma``, ``edge_gae_lambda``) of the edge cost
+    plus the absorbing cost ``c_t e_t + kappa_abs c_t e'_t term_t`` against the Lyapunov network, fitted as that cost's
+    value. ``constraint_form="edge_cost"`` is its control without the boundary terms (CPO on the edge cost).
+    ``excess_contraction`` (kappa) asks a positive excess to fall by that fraction per update.
 
     Defaults follow Table 2 of the paper (step size 0.01, alpha3 0.2, gamma 0.99, critic and Lyapunov learning rates
-    1e-4, batch of 10 000 steps, safety discount 0.5, cost candidate).
+    1e-4, batch of 10 000 steps, safety discount 0.5, cost candidate). Table 2's "safety discount" is read as the
+    authors' ``safety_gae_lamda`` (their code's only 0.5 among LCPO's cost-return settings; the return's discount there
+    is the reward's gamma): ``safety_gae_lambda=0.5``, ``safety_gamma=0.99`` (Table 2's gamma).
 
     Over one episode's part of D_Delta the terms at ``rho = 1`` telescope to
     ``L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside
@@ -68,7 +93,7 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code: alpha3 from 1e-9, times 1.5
         after an iteration whose last episode had a cost, times 1.01 otherwise, capped at ``alpha3``).
     :param lyapunov_candidate: ``"cost"`` or ``"value"``.
-    :param safety_gamma: Discount of the ``"value"`` candidate, in ``[0, 1)``.
+    :param safety_gamma: Discount of the ``"value"`` candidate's cost return, in ``[0, 1)``.
     :param eta: Edge-set threshold ``eta >= 0``.
     :param target_kl: Trust-region size ``delta``.
     :param cg_max_steps: Maximum conjugate-gradient iterations per solve.
@@ -84,6 +109,17 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param seed: Random seed.
     :param device: PyTorch device.
     :param _init_setup_model: Whether to build the networks at construction.
+    :param constraint_form: ``"paper"`` (the decrease condition on D_Delta, with ``decrease_rows`` and
+        ``alpha3_schedule``), ``"telescoped"`` (LCPO-T) or ``"edge_cost"`` (LCPO-T without the boundary terms).
+    :param edge_budget: Tolerance ``d_Delta >= 0`` on the episode's UUB excess (``"telescoped"``, ``"edge_cost"``).
+    :param absorbing_gamma: ``gamma_a`` in ``[0, 1)`` of the absorbing cost ``kappa_abs = gamma_a / (1 - gamma_a)`` of a
+        termination inside Delta (0 switches it off).
+    :param edge_gamma: Discount of the edge cost's GAE (the Lyapunov network's targets in those forms).
+    :param edge_gae_lambda: GAE lambda of the edge cost.
+    :param excess_contraction: ``kappa`` in ``(0, 1]`` or ``None`` (off): with a positive excess ``E = mean[u] - d/T``
+        the constraint asks the new excess to be ``<= (1 - kappa) E`` (``h = kappa E``); with ``E <= 0``, ``<= 0``.
+    :param safety_gae_lambda: TD lambda of the ``"value"`` candidate's cost return (Table 2's "safety discount" 0.5 as
+        the authors' ``safety_gae_lamda``; ``safety_gamma=0.5, safety_gae_lambda=1`` reads it as a discount instead).
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": LCPOPolicy}
@@ -104,7 +140,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         decrease_rows: str = "all",
         alpha3_schedule: str = "constant",
         lyapunov_candidate: str = "cost",
-        safety_gamma: float = 0.5,
+        safety_gamma: float = 0.99,
         eta: float = 0.0,
         target_kl: float = 0.01,
         cg_max_steps: int = 15,
@@ -120,13 +156,43 @@ class LCPO(SafeTrustRegionAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        constraint_form: str = "paper",
+        edge_budget: float = 1.0,
+        absorbing_gamma: float = 0.99,
+        edge_gamma: float = 0.99,
+        edge_gae_lambda: float = 0.95,
+        excess_contraction: float | None = None,
+        safety_gae_lambda: float = 0.5,
     ) -> None:
         name = type(self).__name__
+        self.constraint_form = check_choice(name, "constraint_form", constraint_form, CONSTRAINT_FORMS)
+        self.edge_budget = check_non_negative(name, "edge_budget", edge_budget)
+        self.absorbing_gamma = check_unit_interval(name, "absorbing_gamma", absorbing_gamma, open_high=True)
+        self.edge_gamma = check_unit_interval(name, "edge_gamma", edge_gamma)
+        self.edge_gae_lambda = check_unit_interval(name, "edge_gae_lambda", edge_gae_lambda)
+        self.excess_contraction = (
+            None
+            if excess_contraction is None
+            else check_interval(name, "excess_contraction", excess_contraction, 0.0, 1.0, open_low=True)
+        )
         self.alpha3 = check_positive(name, "alpha3", alpha3)
         self.lyapunov_candidate = check_choice(name, "lyapunov_candidate", lyapunov_candidate, ("cost", "value"))
         self.safety_gamma = check_unit_interval(name, "safety_gamma", safety_gamma, open_high=True)
+        self.safety_gae_lambda = check_unit_interval(name, "safety_gae_lambda", safety_gae_lambda)
         self.decrease_rows = check_choice(name, "decrease_rows", decrease_rows, DECREASE_ROWS)
         self.alpha3_schedule = check_choice(name, "alpha3_schedule", alpha3_schedule, ALPHA3_SCHEDULES)
+        self._check_form_options(
+            {
+                "decrease_rows": self.decrease_rows,
+                "alpha3_schedule": self.alpha3_schedule,
+                "lyapunov_candidate": self.lyapunov_candidate,
+                "edge_budget": self.edge_budget,
+                "absorbing_gamma": self.absorbing_gamma,
+                "edge_gamma": self.edge_gamma,
+                "edge_gae_lambda": self.edge_gae_lambda,
+                "excess_contraction": self.excess_contraction,
+            }
+        )
         #: The alpha3 of the next update (below ``alpha3`` while the ``"ramp"`` schedule climbs).
         self.alpha3_current = ALPHA3_RAMP_START if alpha3_schedule == "ramp" else self.alpha3
         super().__init__(
@@ -138,9 +204,10 @@ class LCPO(SafeTrustRegionAlgorithm):
             batch_size=batch_size,
             gamma=gamma,
             gae_lambda=gae_lambda,
-            # The buffer's cost returns are the "value" candidate's targets: discounted cost-to-go (lambda = 1)
-            cost_gamma=self.safety_gamma,
-            cost_gae_lambda=1.0,
+            # The buffer's cost returns are the Lyapunov network's targets: with the "paper" form, the "value"
+            # candidate's TD(safety_gae_lambda) cost return; otherwise the GAE returns of the edge cost.
+            cost_gamma=self.safety_gamma if self.constraint_form == "paper" else self.edge_gamma,
+            cost_gae_lambda=self.safety_gae_lambda if self.constraint_form == "paper" else self.edge_gae_lambda,
             target_kl=target_kl,
             cg_max_steps=cg_max_steps,
             cg_damping=cg_damping,
@@ -158,13 +225,67 @@ class LCPO(SafeTrustRegionAlgorithm):
             _init_setup_model=_init_setup_model,
         )
 
+    def _check_form_options(self, options: dict[str, Any]) -> None:
+        """
+        Refuse an option of one constraint form given with another (a non-default value).
+
+        :param options: The constructor's formulation options by name.
+        :raises ValueError: Naming the option and the form it belongs to.
+        """
+        name = type(self).__name__
+        paper = {"decrease_rows": "all", "alpha3_schedule": "constant", "lyapunov_candidate": "cost"}
+        telescoped = {
+            "edge_budget": 1.0,
+            "absorbing_gamma": 0.99,
+            "edge_gamma": 0.99,
+            "edge_gae_lambda": 0.95,
+            "excess_contraction": None,
+        }
+        if self.constraint_form == "paper":
+            for option, default in telescoped.items():
+                if options[option] != default:
+                    raise ValueError(
+                        f"{name}: {option}={options[option]!r} applies to constraint_form='telescoped' or 'edge_cost', "
+                        "not to constraint_form='paper' (the paper's decrease condition has no tolerance, absorbing "
+                        "cost or edge credit)"
+                    )
+            return
+        for option, choice in paper.items():
+            if options[option] != choice:
+                raise ValueError(
+                    f"{name}: {option}={options[option]!r} belongs to constraint_form='paper'; constraint_form="
+                    f"{self.constraint_form!r} takes every row of the rollout, L(s) = c(s) for its boundary terms and "
+                    f"the Lyapunov network as the edge cost's value: leave {option} at {choice!r}"
+                )
+
+    @property
+    def absorbing_coefficient(self) -> float:
+        """``kappa_abs = absorbing_gamma / (1 - absorbing_gamma)``: the charge per unit ``c_t`` of a termination in Delta."""
+        return self.absorbing_gamma / (1.0 - self.absorbing_gamma)
+
     @property
     def lyapunov_learning_rate(self) -> float | Schedule:
         """Learning rate (or schedule) of the Lyapunov network."""
         return self.safety_critic_learning_rate
 
     def _safety_critic_targets(self, samples: CostRolloutBufferSamples) -> th.Tensor:
+        if self.constraint_form != "paper":
+            return samples.cost_returns  # the value of the edge cost plus the absorbing cost
         return samples.costs if self.lyapunov_candidate == "cost" else samples.cost_returns
+
+    def _needs_cost_values(self) -> bool:
+        # the edge cost's GAE, and the "value" candidate's TD(lambda < 1) return, are taken against L at every step
+        if self.constraint_form != "paper":
+            return True
+        return self.lyapunov_candidate == "value" and self.safety_gae_lambda < 1.0
+
+    def _cost_signal(self, rollout_buffer: CostRolloutBuffer) -> np.ndarray | None:
+        if self.constraint_form == "paper":
+            return None
+        return edge_cost_signal(
+            rollout_buffer.costs, rollout_buffer.in_edge, rollout_buffer.next_in_edge, rollout_buffer.terminations,
+            self.absorbing_coefficient,
+        )  # fmt: skip
 
     def _decrease_rows(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         """
@@ -174,7 +295,48 @@ class LCPO(SafeTrustRegionAlgorithm):
         rows = samples.edge_mask > 0.5
         return rows & (samples.in_edge > 0.5) if self.decrease_rows == "in_edge" else rows
 
+    def uub_signal(self, samples: CostRolloutBufferSamples) -> th.Tensor:
+        """
+        The UUB signal ``u_t`` of every row (``"telescoped"``; ``"edge_cost"``: without the boundary terms), in cost units.
+
+        :param samples: Rows of the rollout.
+        :return: ``u_t``, shape ``(n,)``.
+        """
+        absorbing = self.absorbing_coefficient * samples.costs * samples.next_in_edge * samples.terminations
+        signal = samples.costs * samples.in_edge + absorbing
+        if self.constraint_form == "telescoped":
+            # L(s) = c(s): c(s_{t+1}) = c_t; c(s_t) is the previous step's cost, or reset's on an episode's first row
+            boundary = samples.costs * samples.next_in_edge * samples.segment_ends
+            boundary = boundary - samples.state_costs * samples.in_edge * samples.segment_starts
+            signal = signal + boundary / self.alpha3_current
+        return signal
+
+    def _telescoped_constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
+        """The constraint of ``"telescoped"`` and ``"edge_cost"``: CPO's form on the UUB signal, per step."""
+        _, episode_length = self.episode_cost_estimate()
+        u = self.uub_signal(samples)
+        excess = float(u.mean().item()) - self.edge_budget / episode_length
+        h = excess
+        if self.excess_contraction is not None and excess > 0:
+            h = self.excess_contraction * excess  # the new excess must be <= (1 - kappa) * excess
+        n_edge = int((samples.edge_mask > 0.5).sum().item())
+        info = {
+            "uub_excess": float(u.mean().item()) * episode_length,
+            "episode_length_estimate": episode_length,
+            "edge_set_size": float(n_edge),
+            "edge_set_fraction": n_edge / max(len(u), 1),
+            "alpha3": self.alpha3_current,
+        }
+        advantages = samples.cost_advantages
+
+        def value_fn(ratio: th.Tensor) -> th.Tensor:
+            return h + ((ratio - 1.0) * advantages).mean()
+
+        return Constraint(value_fn, info)
+
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
+        if self.constraint_form != "paper":
+            return self._telescoped_constraint(samples)
         in_set = self._decrease_rows(samples)
         n_edge = int((samples.edge_mask > 0.5).sum().item())
         n_rows = int(in_set.sum().item())
@@ -228,6 +390,12 @@ class LCPO(SafeTrustRegionAlgorithm):
         return min(alpha3 * (ALPHA3_RAMP_UP_COSTLY if costly else ALPHA3_RAMP_UP_SAFE), self.alpha3)
 
     def _recovery_hint(self) -> str:
+        if self.constraint_form != "paper":
+            return (
+                f"LCPO's constraint_form={self.constraint_form!r} (edge_budget={self.edge_budget:g}, absorbing_gamma="
+                f"{self.absorbing_gamma:g}) is likely out of reach of one trust-region step: the episodes' UUB excess "
+                "(train/uub_excess) is far above edge_budget. Use a larger edge_budget or excess_contraction < 1."
+            )
         setting = (
             f"LCPO's decrease condition (decrease_rows={self.decrease_rows!r}, alpha3={self.alpha3_current:g}, "
             f"lyapunov_candidate={self.lyapunov_candidate!r})"
@@ -250,6 +418,9 @@ class LCPO(SafeTrustRegionAlgorithm):
     def lyapunov_value(self, observation: np.ndarray) -> np.ndarray:
         """
         The learned Lyapunov function ``L(s)`` on a batch of observations (for the UUB certificate).
+
+        With ``constraint_form="telescoped"`` or ``"edge_cost"`` it is the network fitted as the value of the edge cost
+        plus the absorbing cost (the certificate then estimates its alpha1 and alpha2, as for the value candidate).
 
         Observations are used as given: when training used ``VecNormalize``, pass normalised observations.
 
@@ -284,3 +455,19 @@ class LCPO(SafeTrustRegionAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+
+def edge_cost_signal(
+    costs: np.ndarray, in_edge: np.ndarray, next_in_edge: np.ndarray, terminations: np.ndarray, absorbing: float
+) -> np.ndarray:
+    """
+    The per-step cost of the telescoped forms whose value the Lyapunov network learns: ``c_t e_t + kappa_abs c_t e'_t term_t``.
+
+    :param costs: ``c_t``.
+    :param in_edge: ``e_t``.
+    :param next_in_edge: ``e'_t``.
+    :param terminations: 1 where the step truly terminated its episode.
+    :param absorbing: ``kappa_abs``.
+    :return: The signal, of the shape of ``costs``.
+    """
+    return (costs * in_edge + absorbing * costs * next_in_edge * terminations).astype(np.float32)
