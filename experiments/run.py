@@ -15,6 +15,12 @@ results; a re-run skips finished jobs and resumes interrupted training runs from
 The runs go to ``--runs`` (default ``runs/`` in the repository, ignored by git); the training and evaluation processes
 run there, so that what RL Zoo and MuJoCo write into their working directory stays out of the repository.
 
+The jobs are the trials of an Optuna study (:mod:`experiments.queue`): each invocation enqueues the experiment's jobs
+that are neither done (a ``COMPLETE`` trial or a ``result.json``) nor queued, then runs ``--jobs`` worker processes
+that pull the study's waiting jobs until none is left; a job whose worker dies is resumed by another worker from its
+last checkpoint. The storage is ``sqlite:///<runs>/queue.db``, or any SQLAlchemy URL (``--storage``): with a
+PostgreSQL database shared by several machines, the same command on each of them runs one grid.
+
 Training: ``python -m experiments.resumable_train --checkpoint-every <n> --algo <algo> --env <env> -n <steps>
 --seed <seed> --eval-freq -1 --num-threads 1``, i.e. ``rl_zoo3.train`` with checkpoints (hyperparameters:
 ``zoo_hyperparams/<algo>.yml``, with a variant's overrides from ``experiments/variants/``; monitor files with
@@ -30,23 +36,29 @@ from __future__ import annotations
 
 import argparse
 import ast
+import ctypes
+import ctypes.util
+import importlib
 import json
 import os
+import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
 
 from experiments import RUNS, child_env, report
+from experiments import queue as job_queue
 from experiments.jobs import (
     CERT_START_OUTSIDE,
     DECIDE_SEEDS,
     DECIDE_STEPS,
     FIRST_RUN_STEPS,
+    LCPO_T_SCREEN_SEEDS,
     PAPER_STEPS,
     RECOVERY_MAGNITUDES,
     SCREEN_STEPS,
@@ -62,6 +74,7 @@ from experiments.jobs import (
     on_policy,
     on_policy_final,
     screen,
+    screen_lcpo_t,
 )
 from experiments.resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
 
@@ -99,6 +112,19 @@ EXPERIMENTS += [f"screen-{kind}-{short}" for kind in ("lsac", "ssac", "schedule"
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
 EXPERIMENTS += ["first-run-cartpole"]
+EXPERIMENTS += ["screen-lcpo-t-cartpole", "screen-lcpo-t-pointcircle"]
+
+
+#: Third-party safe suites: the package whose import registers a task (``--gym-packages`` of the zoo), by task id.
+THIRD_PARTY_TASKS = {"bullet_safety_gym": re.compile(r"Safety(Ball|Car|Drone|Ant)(Run|Circle|Gather|Reach|Push)-v\d+")}
+
+
+def env_package(env_id: str) -> str | None:
+    """
+    :param env_id: A task id.
+    :return: The third-party package that registers it (:data:`THIRD_PARTY_TASKS`), or None (this package's tasks).
+    """
+    return next((package for package, ids in THIRD_PARTY_TASKS.items() if ids.fullmatch(env_id)), None)
 
 
 def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, paper_budget: bool) -> list[Job]:
@@ -131,6 +157,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("decide-lsac-"):
         env_id = ENVS[name.removeprefix("decide-lsac-")]
         return screen("decide_lsac", env_id, steps or DECIDE_STEPS[env_id], seeds or DECIDE_SEEDS)
+    if name.startswith("screen-lcpo-t-"):
+        return screen_lcpo_t(ENVS[name.removeprefix("screen-lcpo-t-")], steps, seeds or LCPO_T_SCREEN_SEEDS)
     if name.startswith("screen-"):
         _, kind, short = name.split("-")
         return screen(f"screen_{kind}", ENVS[short], steps or SCREEN_STEPS[ENVS[short]], seeds or SEEDS)
@@ -151,11 +179,16 @@ def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_
     :param log_folder: The zoo's ``-f``.
     :param checkpoint_every: Steps between checkpoints.
     :return: The command line of the job's training run (``rl_zoo3.train``'s arguments, to
-        :mod:`experiments.resumable_train`).
+        :mod:`experiments.resumable_train`); a third-party task (:func:`env_package`) gets ``--gym-packages`` and no
+        checkpoints (its simulator's state cannot be pickled).
     """
+    if env_package(job.env_id):  # a pybullet simulation is not in a checkpoint: a killed run trains from the start
+        checkpoint_every = 0
     command = [sys.executable, "-m", "experiments.resumable_train"]
     command += ["--checkpoint-every", str(checkpoint_every), "--algo", job.algo, "--env", job.env_id]
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
+    if env_package(job.env_id):
+        command += ["--gym-packages", env_package(job.env_id)]
     env_kwargs = {**dict(job.env_kwargs), **dict(job.train_env_kwargs)}
     if env_kwargs:
         command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in env_kwargs.items()]]
@@ -243,8 +276,6 @@ def run_job(
         keep_results(job_dir, results_csv, archive)  # idempotent: the row and the archive replace the earlier ones
         return f"{job.experiment}/{job.name}: done before"
     os.makedirs(job_dir, exist_ok=True)
-    if not claim(job_dir):
-        return f"{job.experiment}/{job.name}: running in another driver"
     log_folder = os.path.join(job_dir, "logs")
     run_folder = os.path.join(log_folder, job.algo, f"{job.env_id}_1")
     model_path = os.path.join(run_folder, f"{job.env_id}.zip")
@@ -268,7 +299,15 @@ def run_job(
         start = time.time()
         with open(os.path.join(job_dir, "train.log"), "a" if checkpoint else "w") as log:
             command = ["nice", "-n", "5", *train_command(job, log_folder, checkpoint_every)]
-            subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=True, cwd=runs, env=child_env())
+            subprocess.run(
+                command,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                check=True,
+                cwd=runs,
+                env=child_env(),
+                preexec_fn=die_with_parent,
+            )
         train_wall = wall_before + time.time() - start
     elif os.path.exists(spec_path):  # trained by an earlier driver, not evaluated
         with open(spec_path) as file:
@@ -281,10 +320,32 @@ def run_job(
     start = time.time()
     with open(os.path.join(job_dir, "evaluate.log"), "w") as log:
         command = ["nice", "-n", "5", sys.executable, "-m", "experiments.run", "--evaluate", job_dir]
-        subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=True, cwd=runs, env=child_env())
+        subprocess.run(
+            command, stdout=log, stderr=subprocess.STDOUT, check=True, cwd=runs, env=child_env(), preexec_fn=die_with_parent
+        )
     trained = f"training of {reused} copied" if reused else f"trained in {train_wall or 0:.0f} s"
     status = f"{job.experiment}/{job.name}: {trained}, evaluated in {time.time() - start:.0f} s"
     return status + keep_results(job_dir, results_csv, archive)
+
+
+def die_with_parent() -> None:
+    """
+    In a child process before ``exec`` (``preexec_fn``): SIGKILL it when its parent, a queue worker, dies (Linux's
+    ``PR_SET_PDEATHSIG``; elsewhere nothing), so that the job of a killed worker is not still running when another
+    worker resumes it.
+    """
+    if _PRCTL is not None:
+        _PRCTL(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _prctl() -> Any:
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _prctl() if sys.platform.startswith("linux") else None
 
 
 def keep_results(job_dir: str, results_csv: str | None, archive: str | None) -> str:
@@ -303,44 +364,6 @@ def keep_results(job_dir: str, results_csv: str | None, archive: str | None) -> 
     if archive:
         status += f", results in {report.archive_job(job_dir, archive)}"
     return status
-
-
-def process_start(pid: int) -> str | None:
-    """
-    :param pid: A process id.
-    :return: The process's start time (clock ticks since boot, ``/proc/<pid>/stat``), or None if there is none.
-    """
-    try:
-        with open(f"/proc/{pid}/stat") as file:
-            return file.read().rsplit(")", 1)[1].split()[19]
-    except (FileNotFoundError, IndexError):
-        return None
-
-
-def claim(job_dir: str) -> bool:
-    """
-    Claim a job for this driver, so that several drivers can share one queue.
-
-    :param job_dir: The job's folder.
-    :return: Whether this process now owns the job (a claim of a process that is gone is taken over, also when its
-        id now belongs to another process, e.g. after the session that ran it ended).
-    """
-    path = os.path.join(job_dir, "claim.pid")
-    me = f"{os.getpid()} {process_start(os.getpid())}"
-    try:
-        descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
-        with open(path) as file:
-            owner = file.read().split()
-        if " ".join(owner) == me:
-            return True
-        if owner and process_start(int(owner[0])) is not None and owner[1:] in ([], [process_start(int(owner[0]))]):
-            return False
-        os.remove(path)
-        return claim(job_dir)
-    with os.fdopen(descriptor, "w") as file:
-        file.write(me)
-    return True
 
 
 class StartOutside(gym.Wrapper):
@@ -411,6 +434,8 @@ def evaluate(job_dir: str) -> None:
     classes: dict[str, type[BaseAlgorithm]] = {**CLASSES, "lcpo": LCPO, "cpo": CPO}
     model = classes[spec["algo"]].load(spec["model_path"], device="cpu")
     env_id, env_kwargs, seed = spec["env_id"], spec["env_kwargs"], spec["seed"]
+    if env_package(env_id):
+        importlib.import_module(env_package(env_id))  # registers the task
     result_path = os.path.join(job_dir, "result.json")
     result: dict[str, Any] = {"job": spec}
     if os.path.exists(result_path):  # complete an earlier evaluation: only the missing parts are run
@@ -485,7 +510,26 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="training steps per run (default: CPU-scale budget)")
     parser.add_argument("--paper-budget", action="store_true", help="the zoo files' n_timesteps (3e5 ... 3e6)")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds (default 0 1 2; ablation: 0)")
-    parser.add_argument("--jobs", type=int, default=1, help="runs in parallel (one core each)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes on this machine (one core each)")
+    parser.add_argument(
+        "--storage",
+        metavar="URL",
+        help="SQLAlchemy URL of the Optuna storage holding the job queue (default: sqlite:///<runs>/queue.db; a "
+        "PostgreSQL URL shared by several machines runs one grid on all of them)",
+    )
+    parser.add_argument("--study", help="the study (queue) in the storage (default: the experiment's name)")
+    parser.add_argument(
+        "--heartbeat-interval",
+        type=int,
+        default=job_queue.HEARTBEAT_INTERVAL,
+        help="seconds between two heartbeats of a running job",
+    )
+    parser.add_argument(
+        "--grace-period",
+        type=int,
+        default=job_queue.GRACE_PERIOD,
+        help="seconds without a heartbeat after which a job's worker counts as dead and the job is resumed by another",
+    )
     parser.add_argument("--groups", nargs="+", default=None, help="only these curve labels (e.g. the algorithms ssac sac)")
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--recovery-episodes", type=int, default=30)
@@ -523,6 +567,8 @@ def main() -> None:
         return
     if args.experiment is None:
         parser.error("an experiment is required")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.checkpoint_every < 0:
         parser.error(f"--checkpoint-every must be >= 0 (0: no checkpoints), got {args.checkpoint_every}")
     args.runs = os.path.abspath(args.runs)
@@ -541,18 +587,40 @@ def main() -> None:
             log_folder = os.path.join(args.runs, job.experiment, job.name, "logs")
             print(" ".join(train_command(job, log_folder, args.checkpoint_every)))
         return
-    print(f"{len(jobs)} jobs, {args.jobs} at a time, runs in {os.path.abspath(args.runs)}", flush=True)
+    os.makedirs(args.runs, exist_ok=True)
+    job_queue.optuna.logging.set_verbosity(job_queue.optuna.logging.WARNING)
+    url = args.storage or job_queue.default_storage(args.runs)
+    study_name = args.study or args.experiment
+    shown = job_queue.sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+    print(f"{len(jobs)} jobs, {args.jobs} workers, study {study_name!r} in {shown}, runs in {args.runs}", flush=True)
     start = time.time()
-
-    def work(job: Job) -> None:
-        try:
-            status = run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv, args.reuse_from, args.archive)
-        except subprocess.CalledProcessError as error:
-            status = f"{job.experiment}/{job.name}: FAILED ({error}); see its train.log / evaluate.log"
-        print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
-
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        list(pool.map(work, jobs))
+    storage = job_queue.make_storage(url, args.heartbeat_interval, args.grace_period)
+    study = job_queue.open_study(storage, study_name)
+    waiting = []
+    for job in jobs:  # a job with a result.json is done (also one of the time before the queue): row and archive only
+        if os.path.exists(os.path.join(args.runs, job.experiment, job.name, "result.json")):
+            print(run_job(job, args.runs, settings, args.checkpoint_every, args.results_csv, None, args.archive), flush=True)
+        else:
+            waiting.append(job)
+    try:
+        statuses = job_queue.enqueue(study, waiting, {**settings, "checkpoint_every": args.checkpoint_every})
+    except ValueError as error:
+        parser.error(str(error))
+    for status in statuses:
+        print(status, flush=True)
+    storage.engine.dispose()
+    job_queue.run_workers(
+        args.jobs,
+        url,
+        study_name,
+        args.runs,
+        results_csv=args.results_csv,
+        reuse_from=args.reuse_from,
+        archive=args.archive,
+        heartbeat_interval=args.heartbeat_interval,
+        grace_period=args.grace_period,
+        start=start,
+    )
 
 
 if __name__ == "__main__":

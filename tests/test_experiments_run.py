@@ -393,6 +393,7 @@ def test_run_job_trains_and_evaluates_in_the_runs_folder_with_the_package_import
     for kwargs in (train_kwargs, evaluate_kwargs):
         assert kwargs["cwd"] == str(tmp_path / "runs"), "RL Zoo and MuJoCo write into the runs folder"
         assert kwargs["env"]["PYTHONPATH"].split(os.pathsep)[0] == str(REPO_ROOT)
+        assert kwargs["preexec_fn"] is run_py.die_with_parent, "a queue worker's processes die with it"
     assert pathlib.Path(train[train.index("-f") + 1]).is_absolute()
 
 
@@ -403,3 +404,13 @@ def test_every_experiment_builds_jobs_with_distinct_folders():
         assert len({(job.experiment, job.name) for job in jobs}) == len(jobs), name
     with pytest.raises(ValueError, match="unknown experiment 'cpu-queue'; experiments: offpolicy-cartpole"):
         run_py.build_jobs("cpu-queue", None, None, False)
+
+
+def test_third_party_tasks_name_the_package_that_registers_them_and_train_without_checkpoints():
+    assert run_py.env_package("SafetyBallRun-v0") == run_py.env_package("SafetyCarRun-v0") == "bullet_safety_gym"
+    assert run_py.env_package("CartPoleSafe-v0") is None and run_py.env_package("SafetyPointGoal1-v0") is None
+    command = run_py.train_command(Job("e", "lsac", "lsac", "SafetyBallRun-v0", 0, 100), "logs", 50)
+    assert command[command.index("--gym-packages") + 1] == "bullet_safety_gym"
+    assert command[command.index("--checkpoint-every") + 1] == "0", "a pybullet simulation cannot be checkpointed"
+    command = run_py.train_command(Job("e", "lsac", "lsac", "CartPoleSafe-v0", 0, 100), "logs", 50)
+    assert "--gym-packages" not in command and command[command.index("--checkpoint-every") + 1] == "50"
