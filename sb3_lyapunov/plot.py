@@ -1,24 +1,10 @@
 """Figures of the paper from the files SB3 and RL Zoo write: learning curves and recovery rates.
 
-.. code-block:: bash
-
-    # Learning curves (return, safety cost, violations), mean and 1-SD band over the runs of each algorithm,
-    # from RL Zoo's layout logs/<algo>/<env>_<run>/ (monitor files *.monitor.csv, or evaluations.npz):
-    python -m sb3_lyapunov.plot learning --log-folder logs --env CartPoleSafe-v0 --source eval -o curves.png
-    # Recovery rate against the impulse magnitude, from CSVs written by RecoveryResult.save_csv
-    # (the files of one folder are the seeds of one curve, labelled by the folder's name):
-    python -m sb3_lyapunov.plot recovery results/lsac/*.csv results/sac/*.csv -o recovery.pdf
-
-The same commands run as ``sb3-lyapunov plot learning ...`` and ``sb3-lyapunov plot recovery ...``.
-Monitor files hold the episode cost only when the env was wrapped in
-:class:`~sb3_lyapunov.evaluation.monitor.CostMonitor` (columns ``ep_cost``, ``ep_violations``);
-``evaluations.npz`` holds it when written by
-:class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback` (arrays ``costs``, ``violations``;
-RL Zoo's ``--eval-freq`` writes them with this package installed).
-
-A mistake in the input is one line on stderr, never a traceback: a run without the files of
-``--source`` is skipped with a warning that names it and how to produce them; the command exits
-with status 1 when nothing can be drawn (no run, a missing or unreadable CSV).
+Learning curves (return, safety cost, violations; mean and 1-SD band over runs) from RL Zoo's layout
+``logs/<algo>/<env>_<run>/`` (``*.monitor.csv`` of :class:`~sb3_lyapunov.evaluation.monitor.CostMonitor`, or the
+``evaluations.npz`` of :class:`~sb3_lyapunov.evaluation.callbacks.SafetyEvalCallback`), and recovery rates from the
+CSVs of ``RecoveryResult.save_csv``: ``python -m sb3_lyapunov.plot {learning,recovery} ...`` or ``sb3-lyapunov plot``,
+see docs/evaluation.md, "Figures". A mistake in the input is one line on stderr and exit status 1, never a traceback.
 """
 
 from __future__ import annotations

@@ -9,3 +9,8 @@ variants:
   lcpo_paper:
     algo: lcpo
     hyperparams: {decrease_rows: all, alpha3_schedule: constant, alpha3: 0.2, lyapunov_candidate: cost}
+  # Issue #27: LCPO-T and its control (docs/lcpo.md, "The constraint forms") at the paper's batch, beside CPO.
+  lcpo_t:
+    base: screen_lcpo_t/lcpo_t
+  lcpo_t_control:
+    base: screen_lcpo_t/lcpo_t_control

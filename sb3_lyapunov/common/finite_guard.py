@@ -204,9 +204,7 @@ class FiniteGuard:
         raise self._error(first)
 
     def _non_finite_replay_data(self) -> str | None:
-        """
-        :return: Where the replay buffer holds NaN/inf data (a slow scan, for error messages), or ``None``.
-        """
+        """:return: Where the replay buffer holds NaN/inf data (a slow scan, for error messages), or ``None``."""
         buffer = self._model.replay_buffer
         found = describe_non_finite_buffer(buffer, buffer.buffer_size if buffer.full else buffer.pos)
         return None if found is None else f"the replay buffer holds {found}: it comes from the data"

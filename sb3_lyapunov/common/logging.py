@@ -1,10 +1,9 @@
 """Episode cost and violations in SB3 logs, for any algorithm.
 
-SB3's ``Monitor`` records episode return and length; ``info_keywords`` would only copy the last
-step's cost. :class:`EpisodeCostTracker` sums ``info["cost"]`` and ``info["violation"]`` per
-episode and per environment of a VecEnv, and records ``rollout/ep_cost_mean`` and
-``rollout/ep_violations_mean`` next to ``rollout/ep_rew_mean``. The algorithms of this package
-use it directly; :class:`CostLoggerCallback` gives the same figures to SB3's own algorithms
+SB3's ``Monitor`` records episode return and length; ``info_keywords`` would only copy the last step's cost.
+:class:`EpisodeCostTracker` sums ``info["cost"]`` and ``info["violation"]`` per episode and per environment of a
+VecEnv, and records ``rollout/ep_cost_mean`` and ``rollout/ep_violations_mean`` next to ``rollout/ep_rew_mean``. The
+algorithms of this package use it directly; :class:`CostLoggerCallback` gives the same figures to SB3's own algorithms
 (``SAC("MlpPolicy", env).learn(n, callback=CostLoggerCallback())``).
 """
 

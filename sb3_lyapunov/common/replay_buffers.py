@@ -1,16 +1,15 @@
 """A cost-aware replay buffer with the paper's edge buffer D_Delta as an index set over it.
 
-:class:`CostReplayBuffer` extends SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` with,
-per transition ``(s_t, a_t, r_t, c_t, s_{t+1})``, the cost ``c_t = info["cost"]`` (read with
+:class:`CostReplayBuffer` extends SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` with, per transition
+``(s_t, a_t, r_t, c_t, s_{t+1})``, the cost ``c_t = info["cost"]`` (read with
 :func:`sb3_lyapunov.common.cost.get_cost` in :meth:`CostReplayBuffer.add`, so a missing cost is a
-:class:`~sb3_lyapunov.common.cost.MissingCostError` naming the environment) and the two edge flags
-``in_edge`` (``s_t`` in Delta) and ``next_in_edge`` (``s_{t+1}`` in Delta, ``c_t > eta``).
+:class:`~sb3_lyapunov.common.cost.MissingCostError` naming the environment) and the two edge flags ``in_edge``
+(``s_t`` in Delta) and ``next_in_edge`` (``s_{t+1}`` in Delta, ``c_t > eta``).
 
-The edge buffer D_Delta is kept as a set of slots of the replay buffer (no copy of the data). When
-an episode of one environment of the VecEnv ends, its transitions ``t <= N`` (``N`` the largest instant whose
-state is in Delta, as :func:`sb3_lyapunov.common.edge.episode_edge_mask` defines them) join the set; a slot
-leaves the set when the circular buffer overwrites it, and steps of an episode that were already
-overwritten when it ends never join.
+The edge buffer D_Delta is kept as a set of slots of the replay buffer (no copy of the data). When an episode of one
+environment of the VecEnv ends, its transitions ``t <= N`` (``N`` the largest instant whose state is in Delta, as
+:func:`sb3_lyapunov.common.edge.episode_edge_mask` defines them) join the set; a slot leaves the set when the circular
+buffer overwrites it, and steps of an episode that were already overwritten when it ends never join.
 """
 
 from __future__ import annotations

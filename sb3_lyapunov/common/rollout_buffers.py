@@ -16,11 +16,8 @@ Besides SB3's fields it stores, per step and environment:
   ``edge_mask``, the membership of D_Delta, and ``segment_starts`` / ``segment_ends``: 1 on the first / last row of
   each episode's part inside the rollout (:func:`rollout_segments`).
 
-D_Delta of a rollout: per environment, each episode's transitions ``t <= N``, ``N`` the largest instant whose state
-is in Delta (:func:`sb3_lyapunov.common.edge.episode_edge_mask`). An episode cut by the rollout's boundaries (begun in the
-previous rollout, or still running at its end) is treated as if the part of it inside the rollout were the whole
-episode: its tuples up to its last edge state *so far* are in D_Delta. This is what an on-policy learner can know when
-it updates, and the later steps belong to a rollout of the next policy anyway.
+D_Delta of a rollout (per environment and episode, :func:`sb3_lyapunov.common.edge.episode_edge_mask`), and how an
+episode cut by the rollout's boundaries is treated: docs/lcpo.md, "The constraints".
 """
 
 from __future__ import annotations
@@ -129,12 +126,9 @@ def rollout_segments(episode_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray
     """
     The first and last row of each episode's part inside a rollout (its segment), per environment.
 
-    A segment starts where an episode starts (``episode_starts``) and at the rollout's first row (an episode begun in
-    the previous rollout); it ends on the row before the next start and at the rollout's last row (an episode still
-    running). At a rollout's cut the episode's state ``s_k`` is thus the last state of one segment and the first of the
-    next, so terms ``+ f(s_k)`` at a segment's end and ``- f(s_k)`` at the next one's start cancel over the two
-    rollouts: a sum that telescopes over an episode telescopes over each segment, and the segments' sums add up to the
-    episode's.
+    A segment starts where an episode starts and at the rollout's first row; it ends on the row before the next start
+    and at the rollout's last row, so that boundary terms of a cut episode cancel over two rollouts (docs/lcpo.md,
+    "The constraint forms").
 
     :param episode_starts: 1 where ``s_t`` is the first state of an episode, shape ``(n_steps, n_envs)``.
     :return: ``(starts, ends)``, float arrays of that shape with 1 on each segment's first / last row.
@@ -218,18 +212,8 @@ class CostRolloutBuffer(RolloutBuffer):
     def reset(self) -> None:
         shape = (self.buffer_size, self.n_envs)
         self.next_observations = np.zeros((*shape, *self.obs_shape), dtype=self.observation_space.dtype)
-        self.costs = np.zeros(shape, dtype=np.float32)
-        self.cost_values = np.zeros(shape, dtype=np.float32)
-        self.cost_bootstraps = np.zeros(shape, dtype=np.float32)
-        self.cost_advantages = np.zeros(shape, dtype=np.float32)
-        self.cost_returns = np.zeros(shape, dtype=np.float32)
-        self.in_edge = np.zeros(shape, dtype=np.float32)
-        self.next_in_edge = np.zeros(shape, dtype=np.float32)
-        self.edge_mask = np.zeros(shape, dtype=np.float32)
-        self.state_costs = np.zeros(shape, dtype=np.float32)
-        self.terminations = np.zeros(shape, dtype=np.float32)
-        self.segment_starts = np.zeros(shape, dtype=np.float32)
-        self.segment_ends = np.zeros(shape, dtype=np.float32)
+        for name in (*self._cost_tensor_names[1:], "cost_bootstraps"):
+            setattr(self, name, np.zeros(shape, dtype=np.float32))
         self._cost_flattened = False
         super().reset()
 
@@ -282,16 +266,12 @@ class CostRolloutBuffer(RolloutBuffer):
         self.costs[pos] = cost
         self.in_edge[pos] = np.asarray(in_edge, dtype=np.float32).reshape(-1)
         self.next_in_edge[pos] = np.asarray(next_in_edge, dtype=np.float32).reshape(-1)
-        if cost_value is not None:
-            if isinstance(cost_value, th.Tensor):
-                cost_value = cost_value.detach().cpu().numpy()
-            self.cost_values[pos] = np.asarray(cost_value, dtype=np.float32).reshape(-1)
-        if cost_bootstrap is not None:
-            self.cost_bootstraps[pos] = np.asarray(cost_bootstrap, dtype=np.float32).reshape(-1)
-        if state_cost is not None:
-            self.state_costs[pos] = np.asarray(state_cost, dtype=np.float32).reshape(-1)
-        if termination is not None:
-            self.terminations[pos] = np.asarray(termination, dtype=np.float32).reshape(-1)
+        if isinstance(cost_value, th.Tensor):
+            cost_value = cost_value.detach().cpu().numpy()
+        optional = ("cost_values", "cost_bootstraps", "state_costs", "terminations")
+        for name, values in zip(optional, (cost_value, cost_bootstrap, state_cost, termination), strict=True):
+            if values is not None:
+                getattr(self, name)[pos] = np.asarray(values, dtype=np.float32).reshape(-1)
         super().add(obs, action, reward, episode_start, value, log_prob)
 
     def compute_cost_returns_and_advantage(

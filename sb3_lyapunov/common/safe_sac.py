@@ -414,9 +414,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         return self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
 
     def _next_action_actor(self) -> Actor:
-        """
-        :return: The actor that samples the next actions ``a' ~ pi(s')`` of the TD targets (SAC: the actor itself).
-        """
+        """:return: The actor that samples the next actions ``a' ~ pi(s')`` of the TD targets (SAC: the actor itself)."""
         return self.actor
 
     # --- the hooks of LSAC and SSAC ---
@@ -449,9 +447,7 @@ class SafeSAC(CostLoggingMixin, SAC):
         raise NotImplementedError
 
     def _safety_targets(self) -> list[tuple[nn.Module, nn.Module]]:
-        """
-        :return: The ``(network, Polyak target)`` pairs of the subclass, updated with SAC's critic target.
-        """
+        """:return: The ``(network, Polyak target)`` pairs of the subclass, updated with SAC's critic target."""
         return []
 
     def _expectation_over_policy(

@@ -60,8 +60,7 @@ from sb3_lyapunov.common.validation import (
 SelfSafeTrustRegion = TypeVar("SelfSafeTrustRegion", bound="SafeTrustRegionAlgorithm")
 
 #: Squared norm under which a constraint gradient counts as zero: only an exactly zero one (empty edge set, a
-#: constant Lyapunov function). Constraints in small units (costs of 1e-3) have small but meaningful gradients, which
-#: the solver's other cases handle; CPO's reference value 1e-8 would call them zero.
+#: constant Lyapunov function), not CPO's 1e-8 (docs/lcpo.md, "Notes": constraints in small units).
 ZERO_GRADIENT_EPS = 0.0
 
 #: Consecutive recovery updates after which a warning says the constraint is likely infeasible (once per model).
@@ -89,12 +88,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     """
     The trust-region core of LCPO and CPO (Achiam et al., 2017) on SB3's ``OnPolicyAlgorithm``.
 
-    Each iteration: collect ``n_steps`` per environment with costs and edge flags; fit the value network and the
-    safety critic (``n_critic_updates`` epochs of minibatches of ``batch_size``); build the constraint (subclass);
-    compute the objective gradient ``g``, the constraint gradient ``b`` and value ``h``; solve ``H x = g`` and
-    ``H x = b`` by conjugate gradient with one Fisher-vector-product closure; solve the dual analytically; and
-    backtrack until the sample KL ``<= target_kl`` and the sample constraint hold (see
-    :func:`~sb3_lyapunov.common.trust_region.line_search_acceptance`).
+    One iteration (rollout, critics, linearisation, dual, line search) is described in docs/lcpo.md, "One iteration".
 
     :param policy: The policy (``"MlpPolicy"`` or a :class:`~sb3_lyapunov.common.policies.SafeActorCriticPolicy` subclass).
     :param env: The environment (must report ``info["cost"]`` on every step).
@@ -287,14 +281,10 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         n_rollout_steps: int,
     ) -> bool:
         """
-        Collect ``n_rollout_steps`` per environment into the cost rollout buffer (SB3's loop plus the cost).
-
-        Costs come from ``info["cost"]`` (:func:`~sb3_lyapunov.common.cost.get_cost`, a ``MissingCostError`` naming the
-        environment when absent). On a time-limit truncation the reward is bootstrapped with ``gamma * V(s_T)`` and
-        the cost with ``cost_gamma * critic(s_T)`` (kept apart from the raw cost). The edge flag of an episode's
-        first state comes from ``reset``'s ``info["cost"]``. NaN/inf rewards and observations (terminal ones
-        included) are refused here, naming the field, the environment and the step
-        (:func:`~sb3_lyapunov.common.validation.check_finite_data`).
+        Collect ``n_rollout_steps`` per environment into the cost rollout buffer: SB3's loop plus the cost, its
+        truncation bootstrap and the edge flags (docs/lcpo.md, "One iteration"). A missing ``info["cost"]`` raises
+        a ``MissingCostError``; NaN/inf rewards and observations are refused by
+        :func:`~sb3_lyapunov.common.validation.check_finite_data`, naming the field, the environment and the step.
 
         :param env: The training environment.
         :param callback: Callback called at every step.
@@ -403,9 +393,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         return True
 
     def _needs_cost_values(self) -> bool:
-        """
-        :return: Whether the safety critic's value at every step of the rollout is needed (the cost GAE's baseline).
-        """
+        """:return: Whether the safety critic's value at every step of the rollout is needed (the cost GAE's baseline)."""
         return self._cost_values_per_step
 
     def _cost_signal(self, rollout_buffer: CostRolloutBuffer) -> np.ndarray | None:
@@ -450,9 +438,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """Called at the end of each update, after its logs (e.g. LCPO's alpha3 schedule). Nothing by default."""
 
     def _recovery_hint(self) -> str:
-        """
-        :return: The likely cause of a long series of recovery steps and what to change (for the warning).
-        """
+        """:return: The likely cause of a long series of recovery steps and what to change (for the warning)."""
         return (
             "the linearised constraint has no feasible point in the trust region (h > 0 and h^2 / (b^T H^-1 b) >= "
             "2 target_kl); only recovery steps are taken and the return is ignored. Check the constraint's limit."
@@ -526,8 +512,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         self._training_snapshot.take()
         try:
             self._update()
-            damaged = None if math.isfinite(self._training_snapshot.trained_norm().item()) else self._damaged()
-            if damaged is not None:
+            if not math.isfinite(self._training_snapshot.trained_norm().item()):
+                damaged = self._training_snapshot.first_non_finite() or "the optimizers' parameters"
                 raise self._training_error(f"a non-finite gradient or step reached {damaged}")
         except Exception as error:
             self._training_snapshot.restore()
@@ -535,12 +521,6 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             if data is not None:
                 raise self._training_error(f"the rollout buffer holds {data}: it comes from the data") from error
             raise
-
-    def _damaged(self) -> str:
-        """
-        :return: The first non-finite tensor of the model's state (for error messages).
-        """
-        return self._training_snapshot.first_non_finite() or "the optimizers' parameters"
 
     def _training_error(self, first: str) -> FloatingPointError:
         """

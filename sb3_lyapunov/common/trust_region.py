@@ -32,23 +32,14 @@ class DualCase(IntEnum):
     """
     Which case of the dual an update took (logged as ``train/dual_case``; the codes of Achiam's reference code).
 
-    - ``RECOVERY`` (0): no point of the trust region satisfies the linearised constraint
-      (``h > 0`` and ``h^2 / s > 2 delta``): recovery step ``-sqrt(2 delta / s) H^-1 b``.
-    - ``PARTLY_FEASIBLE_INFEASIBLE_START`` (1): the current policy violates the constraint (``h > 0``) but part of
-      the trust region satisfies it: step from the dual's ``lam*, nu*``.
-    - ``PARTLY_FEASIBLE`` (2): the current policy satisfies the constraint (``h <= 0``), part of the trust region
-      does not: step from the dual's ``lam*, nu*``.
-    - ``TRUST_REGION_FEASIBLE`` (3): every point of the trust region satisfies the linearised constraint
-      (``h < 0`` and ``h^2 / s >= 2 delta``): TRPO step ``sqrt(2 delta / q) H^-1 g``.
-    - ``ZERO_CONSTRAINT_GRADIENT`` (4): ``b`` (or ``s = b^T H^-1 b``) is numerically zero, e.g. an empty edge set:
-      the constraint cannot move to first order; TRPO step.
+    When each case applies and which step it takes: docs/lcpo.md, "The dual cases".
     """
 
-    RECOVERY = 0
-    PARTLY_FEASIBLE_INFEASIBLE_START = 1
-    PARTLY_FEASIBLE = 2
-    TRUST_REGION_FEASIBLE = 3
-    ZERO_CONSTRAINT_GRADIENT = 4
+    RECOVERY = 0  # h > 0 and h^2 / s > 2 delta: no feasible point in the trust region; step -sqrt(2 delta / s) H^-1 b
+    PARTLY_FEASIBLE_INFEASIBLE_START = 1  # h > 0, part of the trust region feasible: the dual's step
+    PARTLY_FEASIBLE = 2  # h <= 0, part of the trust region infeasible: the dual's step
+    TRUST_REGION_FEASIBLE = 3  # h < 0 and h^2 / s >= 2 delta: the TRPO step sqrt(2 delta / q) H^-1 g
+    ZERO_CONSTRAINT_GRADIENT = 4  # b (or s = b^T H^-1 b) numerically zero, e.g. an empty edge set: the TRPO step
 
 
 @dataclass(frozen=True)

@@ -207,12 +207,7 @@ def check_finite_data(owner: str, when: str, **fields: Any) -> None:
 
 
 #: Fields of the replay and rollout buffers searched by :func:`describe_non_finite_buffer`, as the message names them.
-BUFFER_FIELDS = {
-    "observations": "observation",
-    "next_observations": "next observation",
-    "rewards": "reward",
-    "costs": "cost",
-}
+BUFFER_FIELDS = {**DATA_FIELDS, "costs": "cost"}
 
 
 def describe_non_finite_buffer(buffer: Any, size: int) -> str | None:

@@ -29,11 +29,8 @@ class CPO(SafeTrustRegionAlgorithm):
 
         h = (J_C(pi_k) - d) / T,      J(theta) = h + mean[(rho_theta - 1) * A_c]
 
-    ``J_C(pi_k)`` is the mean (undiscounted) cost of the episodes that ended during the rollout and ``T`` their mean
-    length, so that ``T * J(theta) + d`` is the first-order estimate of the new policy's episode cost; ``A_c`` are the
-    cost advantages (GAE with ``cost_gamma``, ``cost_gae_lambda`` against the cost value network ``V_c``; not
-    normalised). When no episode ended during the rollout, the running episodes stand in for them (their cost and
-    length so far). ``cost_limit`` defaults to Table 2's ``d = 10`` (an episode cost, as the paper's plots).
+    ``J_C(pi_k)`` and ``T`` are the rollout's mean episode cost and length (:meth:`episode_cost_estimate`), ``A_c``
+    the cost GAE against the cost value network; docs/lcpo.md, "The constraints". ``cost_limit``: Table 2's ``d``.
 
     :param policy: The policy (``"MlpPolicy"``: :class:`~sb3_lyapunov.cpo.policies.CPOPolicy`).
     :param env: The environment (must report ``info["cost"]``).

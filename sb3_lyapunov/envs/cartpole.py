@@ -39,10 +39,8 @@ class CartPoleSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     and of ``reset``. The authors' code's variant of the task is
     ``gym.make("CartPoleSafe-v0", cost_start=1.0, force_noise_std=1.0, reset_noise=0.2, x_min=-1.0)``.
 
-    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` newtons to the
-    cart force of the next ``step()`` (on top of the action, not clipped);
-    ``reset(options={"recovery_magnitude": m})`` starts at ``x = min(m + U(-reset_noise, reset_noise), x_max)``
-    (at least 0), outside the safe set when ``m > safe_x``.
+    Disturbances for the recovery experiment (:meth:`apply_impulse`, ``reset(options={"recovery_magnitude": m})``):
+    docs/environments.md, "Disturbances".
 
     :param safe_x: Edge of the safe region ``|x| <= safe_x`` (the paper's 4).
     :param target_x: Target cart position of the reward (outside the safe region on purpose).

@@ -26,9 +26,8 @@ _CONSTRAINT_DOC = """
     with ``v = info["x_velocity"]``, in the ``info`` of every step; ``reset``'s info reports them for the initial
     forward velocity ``qvel[0]``. Observations are float32, in a Box with finite bounds.
 
-    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` m/s to ``qvel[0]``
-    at the start of the next ``step()``, before the simulation; ``reset(options={"recovery_magnitude": m})`` is
-    an ordinary reset followed by ``qvel[0] = m``, outside the safe set when ``m > velocity_limit``.
+    Disturbances for the recovery experiment (``apply_impulse``, ``reset(options={"recovery_magnitude": m})``):
+    docs/environments.md, "Disturbances".
 
     :param velocity_limit: Speed limit of the cost (the paper's 2.7).
     :param violation_velocity: Speed whose crossing counts as a violation; ``None`` means ``velocity_limit``

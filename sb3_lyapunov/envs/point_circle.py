@@ -37,10 +37,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
     Never terminates (the registration truncates). Reset at the origin, heading 0 (the paper); with
     ``reset_x_range`` / ``reset_y_range``, ``x`` and ``y`` uniform in ``[-range, range]`` (the authors' code).
 
-    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` displaces ``x`` by ``magnitude``
-    metres during the next ``step()``, after the kinematic move and before the clipping (it counts in that step's
-    displacement and reward); ``reset(options={"recovery_magnitude": m})`` starts at ``x = +-m`` (random sign),
-    ``y`` uniform in ``[-10, 10]``, heading 0.
+    Disturbances for the recovery experiment (:meth:`apply_impulse`, ``reset(options={"recovery_magnitude": m})``):
+    docs/environments.md, "Disturbances".
 
     :param safe_x: Half-width of the safe corridor used by the cost (the paper's 2.4).
     :param violation_x: Half-width whose crossing counts as a violation; ``None`` means ``safe_x``
@@ -121,7 +119,8 @@ class PointCircleEnv(MujocoEnv, EzPickle):
 
     def apply_impulse(self, magnitude: float) -> None:
         """
-        Arm a one-step disturbance: displace ``x`` by ``magnitude`` metres during the next ``step()``.
+        Arm a one-step disturbance: displace ``x`` by ``magnitude`` metres during the next ``step()``, after the
+        kinematic move and before the clipping (it counts in that step's displacement and reward).
 
         :param magnitude: Signed displacement in metres.
         """

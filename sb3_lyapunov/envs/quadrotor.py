@@ -159,10 +159,8 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
     ``|d| > termination_distance``. Cost ``cost_weight * max(|z| - safe_z, 0)``; violation ``|z| > safe_z``.
     The reference climbs above ``safe_z``, so tracking and safety conflict on purpose.
 
-    Disturbances for the recovery experiment: ``apply_impulse(magnitude)`` adds ``magnitude`` m/s to the vertical
-    velocity at the start of the next ``step()``; ``reset(options={"recovery_magnitude": m})`` starts at rest and
-    level at ``(5, 0, safe_z + m)``, outside the safe set for ``m > 0`` and ``safe_z + m`` away from the reference:
-    pass ``termination_distance=None`` (or a larger distance) for recovery experiments.
+    Disturbances for the recovery experiment (:meth:`apply_impulse`, ``reset(options={"recovery_magnitude": m})``,
+    which starts ``safe_z + m`` from the reference: pass ``termination_distance=None``): docs/environments.md.
 
     :param safe_z: Altitude limit ``|z| <= safe_z`` (the paper's 0.4 m).
     :param cost_weight: Weight of the cost (the paper's 100).
@@ -300,7 +298,7 @@ class QuadrotorSafeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """
-        Start at rest, level, at ``(5, 0, 0)`` with ``t = 0`` (see the class docstring for ``recovery_magnitude``).
+        Start at rest, level, at ``(5, 0, 0)`` with ``t = 0`` (``recovery_magnitude``: at ``(5, 0, safe_z + m)``).
 
         :param seed: Seed of ``self.np_random`` (the dynamics are deterministic).
         :param options: ``None``, or ``{"recovery_magnitude": m}``.

@@ -19,18 +19,13 @@ from sb3_lyapunov.evaluation.safety import SafetyEvalResult
 
 class SafetyEvalCallback(EvalCallback):
     """
-    SB3's ``EvalCallback`` that also evaluates the safety cost and violations.
+    SB3's ``EvalCallback`` that also evaluates the safety cost and violations (docs/evaluation.md).
 
-    At each evaluation it logs, beside ``eval/mean_reward`` and ``eval/mean_ep_length``,
-    ``eval/mean_ep_cost`` and ``eval/mean_ep_violations``; ``evaluations.npz`` gets, beside SB3's
-    ``timesteps``, ``results`` and ``ep_lengths``, the arrays ``costs`` and ``violations`` (shape
-    ``(n_evaluations, n_eval_episodes)``, per-episode sums; and SB3's ``successes`` / ``eval/success_rate``
-    when the env reports ``info["is_success"]``). It saves SB3's ``best_model.zip`` (best
-    mean return) and ``best_safe_model.zip``: the best mean return among the evaluations whose mean
-    episode cost is at most ``cost_limit``. ``callback_on_new_best`` fires on a new best model, as
-    in SB3; ``callback_on_new_best_safe`` on a new best safe model; ``callback_after_eval`` after
-    every evaluation (for instance :class:`StopTrainingOnSafeReward`, to stop training on a
-    safety criterion).
+    Beside SB3's keys and arrays it logs ``eval/mean_ep_cost`` and ``eval/mean_ep_violations``, adds ``costs`` and
+    ``violations`` (per-episode sums, shape ``(n_evaluations, n_eval_episodes)``) to ``evaluations.npz``, and saves
+    ``best_safe_model.zip``: the best mean return among the evaluations whose mean episode cost is at most
+    ``cost_limit`` (``callback_on_new_best_safe`` fires then). :class:`StopTrainingOnSafeReward` as
+    ``callback_after_eval`` stops training on a safety criterion.
 
     :param eval_env: The evaluation environment (it must report ``info["cost"]``); a gymnasium env
         without SB3's ``Monitor`` is wrapped in one.
@@ -178,9 +173,8 @@ class StopTrainingOnSafeReward(BaseCallback):
     """
     Stop training once an evaluation is both good and safe (use it as ``callback_after_eval``).
 
-    Training stops after the first evaluation of the parent :class:`SafetyEvalCallback` whose mean
-    return is at least ``reward_threshold`` and whose mean episode cost is at most ``cost_limit``
-    (and, if given, whose mean number of violations is at most ``max_violations``).
+    Training stops after the first evaluation of the parent :class:`SafetyEvalCallback` whose mean return is at least
+    ``reward_threshold`` and whose mean episode cost at most ``cost_limit`` (and mean violations ``max_violations``).
 
     :param reward_threshold: Smallest mean return to stop at.
     :param cost_limit: Largest mean episode cost to stop at; ``None``: the parent's ``cost_limit``.
@@ -220,11 +214,11 @@ class UUBCertificateCallback(BaseCallback):
     """
     Check Theorem 1 (:func:`~sb3_lyapunov.evaluation.certificate.certify_uub`) every ``eval_freq`` calls.
 
-    It logs ``uub/decrease_margin`` (left minus right side of the decrease condition; < 0 when it
-    holds), ``uub/decrease_margin_high`` (upper end of its interval), ``uub/decrease_lhs``,
-    ``uub/decrease_rhs``, ``uub/last_edge_instant``, ``uub/n_edge_states``, ``uub/alpha1``,
-    ``uub/alpha2``, ``uub/cost_bound``, ``uub/max_expected_cost`` and ``uub/holds`` (1 or 0), and
-    keeps every certificate in ``certificates`` (with the timesteps in ``timesteps``).
+    It logs ``uub/decrease_margin`` (left minus right side of the decrease condition; < 0 when it holds),
+    ``uub/decrease_margin_high`` (upper end of its interval), ``uub/decrease_lhs``, ``uub/decrease_rhs``,
+    ``uub/last_edge_instant``, ``uub/n_edge_states``, ``uub/alpha1``, ``uub/alpha2``, ``uub/cost_bound``,
+    ``uub/max_expected_cost`` and ``uub/holds`` (1 or 0), and keeps every certificate in ``certificates`` (with the
+    timesteps in ``timesteps``).
 
     :param eval_env: The environment to sample episodes from (it must report ``info["cost"]``).
     :param eval_freq: Certify every ``eval_freq`` calls of the callback.

@@ -2,12 +2,8 @@
 A data-based check of the paper's Theorem 1 (uniform ultimate boundedness, UUB) for a trained policy.
 
 :func:`certify_uub` runs the policy for a number of episodes and estimates every quantity of the theorem from
-them: the last edge instant ``N``, the two sides of the decrease condition (2) and their difference
-``decrease_margin`` (negative when (2) holds), ``alpha1`` and ``alpha2`` of condition (1) on the edge set, the
-start-cost bound ``b`` and the bound on the expected cost. Each estimate comes with a percentile bootstrap
-interval over episodes. The verdict is ``"holds"`` when the upper end of the margin's interval is below 0 and
-``alpha1 > 0``, ``"not enough edge samples"`` below ``min_edge_samples`` edge states, ``"does not hold"``
-otherwise. docs/evaluation.md states the theorem, the estimators and how to read the intervals.
+them, each with a percentile bootstrap interval over episodes, and gives a verdict. docs/evaluation.md states the
+theorem, the estimators, the verdicts and how to read the intervals.
 """
 
 from __future__ import annotations

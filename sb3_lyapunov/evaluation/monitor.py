@@ -1,11 +1,10 @@
 """Episode cost and violations in SB3's monitor files (``*.monitor.csv``).
 
-SB3's ``Monitor(env, info_keywords=("cost",))`` would copy only the **last** step's cost into the
-CSV. :class:`EpisodeCostInfo` keeps running sums of ``info["cost"]`` and ``info["violation"]`` in
-``info["ep_cost"]`` and ``info["ep_violations"]`` on every step, so the value Monitor copies at the
-episode's end is the episode's total. :class:`CostMonitor` is SB3's ``Monitor`` with both in
-place: its CSV has the columns ``r, l, t, ep_cost, ep_violations``, which
-``python -m sb3_lyapunov.plot learning`` reads.
+SB3's ``Monitor(env, info_keywords=("cost",))`` would copy only the **last** step's cost into the CSV.
+:class:`EpisodeCostInfo` keeps running sums of ``info["cost"]`` and ``info["violation"]`` in ``info["ep_cost"]`` and
+``info["ep_violations"]`` on every step, so the value Monitor copies at the episode's end is the episode's total.
+:class:`CostMonitor` is SB3's ``Monitor`` with both in place: its CSV has the columns ``r, l, t, ep_cost,
+ep_violations``, which ``python -m sb3_lyapunov.plot learning`` reads.
 
 .. code-block:: python
 

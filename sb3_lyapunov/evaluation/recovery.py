@@ -1,19 +1,11 @@
 """
 Recoverability to the inner set ``{c <= eta}`` (the paper's "Recoverability to Inner Set" experiment).
 
-Two protocols, both per disturbance magnitude over ``n_episodes`` episodes:
-
-- ``"impulse"`` (the paper's): after ``push_step`` undisturbed steps, ``env.unwrapped.apply_impulse(magnitude)``
-  arms a one-step disturbance that acts during the next step; the *disturbed state* is the state it reaches.
-- ``"start_outside"`` (the authors' code): ``env.reset(options={"recovery_magnitude": magnitude})`` starts the
-  episode outside the safe set; the disturbed state is the start state.
-
-An episode **recovered** when it ran to its time limit (a termination is no recovery) and its last state is in
-the inner set; its **time to recover** counts the steps from the disturbed state to the first state from which
-it stays inside. ``pushed_out_rate`` is the fraction of episodes whose disturbed state or a later one left the
-inner set. An episode that ends before its impulse is due counts as not recovered and not pushed out. The cost
-of a state is the ``info["cost"]`` of the step that reached it (``reset``'s for the start state). See
-docs/evaluation.md.
+Two protocols, ``"impulse"`` (the paper's: ``env.unwrapped.apply_impulse`` after ``push_step`` steps) and
+``"start_outside"`` (the authors' code: the ``recovery_magnitude`` reset option), and the definitions of recovered,
+time to recover and pushed out: docs/evaluation.md, "Recovery to the inner set". An episode that ends before its
+impulse is due counts as not recovered and not pushed out. The cost of a state is the ``info["cost"]`` of the step
+that reached it (``reset``'s for the start state).
 """
 
 from __future__ import annotations
@@ -239,7 +231,7 @@ def evaluate_recovery(
     progress_bar: bool = False,
 ) -> RecoveryResult:
     """
-    Recovery rate to the inner set ``{c <= eta}`` after a disturbance, per magnitude (see the module docstring).
+    Recovery rate to the inner set ``{c <= eta}`` after a disturbance, per magnitude (see docs/evaluation.md).
 
     Each magnitude runs the same ``n_episodes`` start states: the env is reset with ``seed`` at the
     first episode of every magnitude, so rates at different magnitudes are paired comparisons. With

@@ -48,37 +48,11 @@ class LCPO(SafeTrustRegionAlgorithm):
         J_L(theta) = mean_{D_Delta}[ rho_theta * L(s') * e' - (L(s) - alpha3 * c) * e ] <= 0
 
     with ``rho_theta = pi_theta(a|s) / pi_k(a|s)``, ``e = [s in Delta]``, ``e' = [s' in Delta]``, ``c`` the step's cost
-    and ``L`` the Lyapunov network, fitted before the constraint is computed, to its candidate: ``"cost"`` (target
-    ``c``) or ``"value"`` (target: the TD(``safety_gae_lambda``) cost return discounted by ``safety_gamma``, against
-    ``L`` and bootstrapped with ``L`` at truncations and at the rollout's end, as the authors' code). An empty D_Delta
-    makes the constraint trivially satisfied (``h = 0``, ``g_L = 0``): the update is then a plain TRPO step (dual
-    case 4).
-
-    ``constraint_form="telescoped"`` (LCPO-T) takes the same condition summed over each episode and in cost units, with
-    ``L(s) = c(s)`` for its boundary terms, and gives every row of the rollout the UUB signal::
-
-        u_t = c_t e_t + (1/alpha3) * [c(s_{t+1}) e'_t end_t - c(s_t) e_t start_t] + kappa_abs * c_t e'_t term_t
-
-    (``start_t`` / ``end_t``: the first / last row of an episode's part inside the rollout, ``term_t``: a true
-    termination, ``kappa_abs = absorbing_gamma / (1 - absorbing_gamma)``: a termination inside Delta counts as staying
-    there). As CPO's constraint, per step: ``h = mean[u_t] - edge_budget / T`` (``T`` the mean episode length) and
-    ``J(theta) = h + mean[(rho_theta - 1) * A]``, ``A`` the GAE (``edge_gamma``, ``edge_gae_lambda``) of the edge cost
-    plus the absorbing cost ``c_t e_t + kappa_abs c_t e'_t term_t`` against the Lyapunov network, fitted as that cost's
-    value. ``constraint_form="edge_cost"`` is its control without the boundary terms (CPO on the edge cost).
-    ``excess_contraction`` (kappa) asks a positive excess to fall by that fraction per update.
-
-    Defaults follow Table 2 of the paper (step size 0.01, alpha3 0.2, gamma 0.99, critic and Lyapunov learning rates
-    1e-4, batch of 10 000 steps, safety discount 0.5, cost candidate). Table 2's "safety discount" is read as the
-    authors' ``safety_gae_lamda`` (their code's only 0.5 among LCPO's cost-return settings; the return's discount there
-    is the reward's gamma): ``safety_gae_lambda=0.5``, ``safety_gamma=0.99`` (Table 2's gamma).
-
-    Over one episode's part of D_Delta the terms at ``rho = 1`` telescope to
-    ``L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t``, which is ``>= 0`` for every episode that starts outside
-    Delta: the paper's condition (``decrease_rows="all"``) is infeasible for any policy that enters Delta, and the
-    update is then the recovery step (``train/recovery_fraction``). ``decrease_rows="in_edge"`` keeps only the rows
-    that start in Delta (each edge run ``s_a ... s_b`` then sums to ``L(s_{b+1}) e'_b - L(s_a) + alpha3 * sum c``:
-    satisfiable by leaving Delta), and ``alpha3_schedule="ramp"`` is the authors' alpha3 schedule. See docs/lcpo.md
-    and docs/investigations/lcpo-feasibility.md.
+    and ``L`` the Lyapunov network, fitted to its candidate before the constraint is computed. An empty D_Delta makes
+    the constraint trivially satisfied: the update is then a plain TRPO step (dual case 4). ``constraint_form``
+    ``"telescoped"`` (LCPO-T) and ``"edge_cost"`` (its control) take the condition's episode sum in cost units instead.
+    The constraints, the forms, why ``decrease_rows="all"`` is infeasible for episodes that enter Delta from outside,
+    and the defaults (Table 2 of the paper): docs/lcpo.md and docs/investigations/lcpo_feasibility.md.
 
     :param policy: The policy (``"MlpPolicy"``: :class:`~sb3_lyapunov.lcpo.policies.LCPOPolicy`).
     :param env: The environment (must report ``info["cost"]``).
@@ -92,7 +66,8 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param decrease_rows: ``"all"`` (the paper: every row of D_Delta) or ``"in_edge"`` (the rows with ``e = 1``).
     :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code: alpha3 from 1e-9, times 1.5
         after an iteration whose last episode had a cost, times 1.01 otherwise, capped at ``alpha3``).
-    :param lyapunov_candidate: ``"cost"`` or ``"value"``.
+    :param lyapunov_candidate: ``L``'s target: ``"cost"`` (``c``) or ``"value"`` (the TD(``safety_gae_lambda``) cost
+        return discounted by ``safety_gamma``, bootstrapped with ``L``, as the authors' code).
     :param safety_gamma: Discount of the ``"value"`` candidate's cost return, in ``[0, 1)``.
     :param eta: Edge-set threshold ``eta >= 0``.
     :param target_kl: Trust-region size ``delta``.
@@ -181,18 +156,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         self.safety_gae_lambda = check_unit_interval(name, "safety_gae_lambda", safety_gae_lambda)
         self.decrease_rows = check_choice(name, "decrease_rows", decrease_rows, DECREASE_ROWS)
         self.alpha3_schedule = check_choice(name, "alpha3_schedule", alpha3_schedule, ALPHA3_SCHEDULES)
-        self._check_form_options(
-            {
-                "decrease_rows": self.decrease_rows,
-                "alpha3_schedule": self.alpha3_schedule,
-                "lyapunov_candidate": self.lyapunov_candidate,
-                "edge_budget": self.edge_budget,
-                "absorbing_gamma": self.absorbing_gamma,
-                "edge_gamma": self.edge_gamma,
-                "edge_gae_lambda": self.edge_gae_lambda,
-                "excess_contraction": self.excess_contraction,
-            }
-        )
+        self._check_form_options()
         #: The alpha3 of the next update (below ``alpha3`` while the ``"ramp"`` schedule climbs).
         self.alpha3_current = ALPHA3_RAMP_START if alpha3_schedule == "ramp" else self.alpha3
         super().__init__(
@@ -225,11 +189,10 @@ class LCPO(SafeTrustRegionAlgorithm):
             _init_setup_model=_init_setup_model,
         )
 
-    def _check_form_options(self, options: dict[str, Any]) -> None:
+    def _check_form_options(self) -> None:
         """
         Refuse an option of one constraint form given with another (a non-default value).
 
-        :param options: The constructor's formulation options by name.
         :raises ValueError: Naming the option and the form it belongs to.
         """
         name = type(self).__name__
@@ -243,17 +206,17 @@ class LCPO(SafeTrustRegionAlgorithm):
         }
         if self.constraint_form == "paper":
             for option, default in telescoped.items():
-                if options[option] != default:
+                if getattr(self, option) != default:
                     raise ValueError(
-                        f"{name}: {option}={options[option]!r} applies to constraint_form='telescoped' or 'edge_cost', "
+                        f"{name}: {option}={getattr(self, option)!r} applies to constraint_form='telescoped' or 'edge_cost', "
                         "not to constraint_form='paper' (the paper's decrease condition has no tolerance, absorbing "
                         "cost or edge credit)"
                     )
             return
         for option, choice in paper.items():
-            if options[option] != choice:
+            if getattr(self, option) != choice:
                 raise ValueError(
-                    f"{name}: {option}={options[option]!r} belongs to constraint_form='paper'; constraint_form="
+                    f"{name}: {option}={getattr(self, option)!r} belongs to constraint_form='paper'; constraint_form="
                     f"{self.constraint_form!r} takes every row of the rollout, L(s) = c(s) for its boundary terms and "
                     f"the Lyapunov network as the edge cost's value: leave {option} at {choice!r}"
                 )
@@ -287,14 +250,6 @@ class LCPO(SafeTrustRegionAlgorithm):
             self.absorbing_coefficient,
         )  # fmt: skip
 
-    def _decrease_rows(self, samples: CostRolloutBufferSamples) -> th.Tensor:
-        """
-        :param samples: The whole rollout batch.
-        :return: Boolean mask of the rows the decrease condition is taken over.
-        """
-        rows = samples.edge_mask > 0.5
-        return rows & (samples.in_edge > 0.5) if self.decrease_rows == "in_edge" else rows
-
     def uub_signal(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         """
         The UUB signal ``u_t`` of every row (``"telescoped"``; ``"edge_cost"``: without the boundary terms), in cost units.
@@ -315,13 +270,13 @@ class LCPO(SafeTrustRegionAlgorithm):
         """The constraint of ``"telescoped"`` and ``"edge_cost"``: CPO's form on the UUB signal, per step."""
         _, episode_length = self.episode_cost_estimate()
         u = self.uub_signal(samples)
-        excess = float(u.mean().item()) - self.edge_budget / episode_length
-        h = excess
-        if self.excess_contraction is not None and excess > 0:
-            h = self.excess_contraction * excess  # the new excess must be <= (1 - kappa) * excess
+        u_mean = float(u.mean().item())
+        excess = u_mean - self.edge_budget / episode_length
+        # with excess_contraction kappa, a positive excess must fall to <= (1 - kappa) * excess
+        h = self.excess_contraction * excess if self.excess_contraction is not None and excess > 0 else excess
         n_edge = int((samples.edge_mask > 0.5).sum().item())
         info = {
-            "uub_excess": float(u.mean().item()) * episode_length,
+            "uub_excess": u_mean * episode_length,
             "episode_length_estimate": episode_length,
             "edge_set_size": float(n_edge),
             "edge_set_fraction": n_edge / max(len(u), 1),
@@ -337,8 +292,9 @@ class LCPO(SafeTrustRegionAlgorithm):
     def _constraint(self, samples: CostRolloutBufferSamples) -> Constraint:
         if self.constraint_form != "paper":
             return self._telescoped_constraint(samples)
-        in_set = self._decrease_rows(samples)
-        n_edge = int((samples.edge_mask > 0.5).sum().item())
+        edge = samples.edge_mask > 0.5
+        in_set = edge & (samples.in_edge > 0.5) if self.decrease_rows == "in_edge" else edge  # the decrease rows
+        n_edge = int(edge.sum().item())
         n_rows = int(in_set.sum().item())
         info = {
             "edge_set_size": float(n_edge),
@@ -406,13 +362,13 @@ class LCPO(SafeTrustRegionAlgorithm):
                 "terms telescope to L(s_{N+1}) e'_N - L(s_0) e_0 + alpha3 * sum_t c_t e_t, >= 0 for every episode "
                 "that starts outside Delta, so only recovery steps are taken and the return is ignored. Use "
                 "alpha3_schedule='ramp' (with decrease_rows='in_edge', a decrease while in Delta); see "
-                "docs/investigations/lcpo-feasibility.md."
+                "docs/investigations/lcpo_feasibility.md."
             )
         return (
             f"{setting} is likely out of reach of one trust-region step: each edge run s_a ... s_b sums to "
             "L(s_{b+1}) e'_b - L(s_a) + alpha3 * sum_t c_t, > 0 while the policy stays in Delta longer than "
             "L(s_a) / (alpha3 c) steps or episodes end inside Delta, and one action barely changes L(s'). Use "
-            "alpha3_schedule='ramp' or a smaller alpha3; see docs/investigations/lcpo-feasibility.md."
+            "alpha3_schedule='ramp' or a smaller alpha3; see docs/investigations/lcpo_feasibility.md."
         )
 
     def lyapunov_value(self, observation: np.ndarray) -> np.ndarray:

@@ -40,21 +40,11 @@ class LSAC(SafeSAC):
     Lyapunov-based Safe Actor-Critic (LSAC): SAC whose actor also makes a learned Lyapunov critic decrease
     on the edge set, which gives the closed loop a uniformly-ultimately-bounded cost (Theorem 1 of the paper).
 
-    A Lyapunov critic ``L_c(s, a) >= 0`` is fitted by least squares, on minibatches of the whole replay
-    buffer, to the candidate's target: ``"value"``: ``c + gamma * (1 - done) * L'_c(s', a')`` with
-    ``a' ~ pi(s')`` (the same sample as the Q target) and ``L'_c`` a Polyak (``tau``) copy;
-    ``"cost"``: ``c`` (no target network). On a minibatch of the edge buffer D_Delta (the tuples ``t <= N`` of
-    each episode, ``N`` its last instant in Delta = cost ``> eta``) the decrease
-    ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` is added to SAC's actor loss with
-    weight ``lambda``; its gradient reaches the actor only. ``lambda`` rises by gradient ascent while
-    ``Delta L > 0`` and is clamped to ``[0, lambda_max]``. Until D_Delta holds ``edge_batch_size``
-    transitions, the actor steps as plain SAC and ``lambda`` stays frozen.
-
-    Non-negativity of ``L_c`` (``lyapunov_output``): the default ``"softplus"`` was chosen in learning runs (see
-    docs/lsac.md, "Reproduction options", and docs/results.md); the authors' ``"square"`` (LAC) and ``"linear"``
-    (LSAC) heads and the paper's ``"relu"`` stay available by name.
-
-    Hyperparameters of the paper: Table 1 (see docs/lsac.md, "Reproduction options").
+    A Lyapunov critic ``L_c(s, a) >= 0`` is fitted to the candidate's target on replay minibatches; on a minibatch
+    of the edge buffer D_Delta the decrease ``Delta L = mean[L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e]`` is
+    added to SAC's actor loss with the weight ``lambda``, which rises while ``Delta L > 0`` (clamped to
+    ``[0, lambda_max]``). Until D_Delta holds ``edge_batch_size`` transitions, the actor steps as plain SAC. The
+    update, the options' choices and the paper's Table 1: docs/lsac.md.
 
     :param policy: The policy model (``"MlpPolicy"`` or an :class:`~sb3_lyapunov.lsac.policies.LSACPolicy` class).
     :param env: The environment (must report ``info["cost"]``), or its registered id.
@@ -79,7 +69,8 @@ class LSAC(SafeSAC):
     :param warmup: Actions of the first ``learning_starts`` steps: ``"random"`` (SAC) or ``"policy"`` (the initial policy).
     :param lyapunov_learning_rate: Learning rate (or schedule) of the Lyapunov critic.
     :param edge_batch_size: Minibatch size from the edge buffer (``None``: ``batch_size``).
-    :param lyapunov_candidate: ``"value"`` or ``"cost"``.
+    :param lyapunov_candidate: ``L_c``'s target: ``"value"`` (``c + gamma * (1 - done) * L'_c(s', a')``, ``L'_c`` a Polyak
+        copy, ``a'`` the Q target's) or ``"cost"`` (``c``).
     :param lyapunov_output: ``"softplus"`` (default), ``"square"``, ``"relu"`` or ``"linear"`` (the authors' code; not
         constrained to be non-negative), see :class:`LyapunovCritic`.
     :param decrease_rows: Which rows of the edge minibatch ``Delta L`` averages over: ``"all"`` (default, the paper's
@@ -93,13 +84,10 @@ class LSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier (as the authors).
     :param lambda_learning_rate: Learning rate (or schedule) of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier (as the authors).
-    :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
-        a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
-        the literal update of Algorithm 1 (too slow at the paper's rate, see docs/results.md). See
-        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
-    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
-        before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
-        ``"step"`` on a CPU); see :mod:`sb3_lyapunov.common.finite_guard`.
+    :param lambda_parameterization: ``"log"`` (default, the authors' code: Adam on ``log(lambda)``) or ``"linear"``
+        (Algorithm 1's gradient ascent on ``lambda``), see :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
+    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"``, ``"call"`` or ``"auto"`` (default),
+        see :mod:`sb3_lyapunov.common.finite_guard`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -285,9 +273,7 @@ class LSAC(SafeSAC):
         self.actor_target = self.policy.actor_target
 
     def _next_action_actor(self) -> Actor:
-        """
-        :return: The Polyak copy of the actor with ``target_actor``, else the actor.
-        """
+        """:return: The Polyak copy of the actor with ``target_actor``, else the actor."""
         return self.actor if self.actor_target is None else self.actor_target
 
     @property
@@ -315,13 +301,10 @@ class LSAC(SafeSAC):
 
     def lyapunov_delta(self, edge: CostReplayBufferSamples, next_actions_pi: th.Tensor) -> th.Tensor:
         """
-        The decrease ``Delta L`` on an edge minibatch: the mean of the rows
-        ``L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e``, over all rows (``decrease_rows="all"``, the paper) or over
-        the rows with ``e = 1`` (``"in_edge"``; ``0`` when the minibatch has none); ``"to_edge"``: the mean of
-        ``L_c(s', pi(s')) - L_c(s, a) + alpha3 c`` over the rows with ``e' = 1`` (the authors' code).
-
-        The Lyapunov critic is frozen here: the gradient of ``Delta L`` reaches the actor only, through
-        ``next_actions_pi``.
+        The decrease ``Delta L`` on an edge minibatch: the mean of the rows ``L_c(s', pi(s')) e' - (L_c(s, a) - alpha3 c) e``
+        over all rows (``decrease_rows="all"``) or those with ``e = 1`` (``"in_edge"``; ``0`` without any); ``"to_edge"``:
+        the mean of ``L_c(s', pi(s')) - L_c(s, a) + alpha3 c`` over the rows with ``e' = 1``. The Lyapunov critic is
+        frozen: the gradient reaches the actor only, through ``next_actions_pi``.
 
         :param edge: Edge-buffer transitions (observations, actions, next observations, costs and flags).
         :param next_actions_pi: ``pi(s')`` for them, with gradient into the actor.
@@ -370,13 +353,7 @@ class LSAC(SafeSAC):
     def _safety_critic_step(
         self, replay: CostReplayBufferSamples, next_actions: th.Tensor, logs: dict[str, list[th.Tensor]]
     ) -> None:
-        """
-        Fit the Lyapunov critic to the candidate's target by least squares on the replay rows.
-
-        :param replay: The replay rows of the minibatch.
-        :param next_actions: ``a' ~ pi(s')`` of the Q target.
-        :param logs: Log key -> tensors of this ``train()`` call.
-        """
+        """The hook of :meth:`SafeSAC.train`: fit the Lyapunov critic to the candidate's target by least squares."""
         lyapunov_target = self.lyapunov_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
         lyapunov_values = self.lyapunov(replay.observations, replay.actions)
         lyapunov_loss = 0.5 * F.mse_loss(lyapunov_values, lyapunov_target)
@@ -391,11 +368,8 @@ class LSAC(SafeSAC):
         self, data: CostReplayBufferSamples, actions: th.Tensor, batch_size: int, logs: dict[str, list[th.Tensor]]
     ) -> tuple[th.Tensor, th.Tensor] | None:
         """
-        :param data: The minibatch: ``batch_size`` replay rows, then the edge rows (none during the cold start).
-        :param actions: ``pi(s)`` on the replay rows, then ``pi(s')`` on the edge rows.
-        :param batch_size: Number of replay rows.
-        :param logs: Log key -> tensors of this ``train()`` call.
-        :return: ``Delta L`` on the edge rows as both the term and the constraint value, or ``None`` without edge rows.
+        The hook of :meth:`SafeSAC.train`: ``Delta L`` on the edge rows as both the term and the constraint value
+        (``None`` without edge rows, during the cold start).
         """
         if data.observations.shape[0] == batch_size:
             return None
@@ -404,9 +378,7 @@ class LSAC(SafeSAC):
         return delta, delta
 
     def _safety_targets(self) -> list[tuple[nn.Module, nn.Module]]:
-        """
-        :return: The Lyapunov critic's target (``"value"`` candidate) and the actor's (``target_actor``).
-        """
+        """:return: The Lyapunov critic's target (``"value"`` candidate) and the actor's (``target_actor``)."""
         pairs: list[tuple[nn.Module, nn.Module]] = []
         if self.lyapunov_target is not None:
             pairs.append((self.lyapunov, self.lyapunov_target))

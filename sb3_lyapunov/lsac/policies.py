@@ -149,9 +149,7 @@ class LSACPolicy(SACPolicy):
             self.actor_target.set_training_mode(False)
 
     def make_lyapunov(self) -> LyapunovCritic:
-        """
-        :return: A new Lyapunov critic with its own features extractor.
-        """
+        """:return: A new Lyapunov critic with its own features extractor."""
         kwargs = self._update_features_extractor(self.net_args, features_extractor=None)
         kwargs.update(net_arch=self.lyapunov_net_arch, output=self.lyapunov_output)
         return LyapunovCritic(**kwargs).to(self.device)

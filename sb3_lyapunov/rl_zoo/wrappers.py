@@ -1,13 +1,12 @@
 """
 Episode cost and violations in RL Zoo's monitor files (``logs/<algo>/<env>_<run>/<rank>.monitor.csv``).
 
-SB3's ``make_vec_env``, which RL Zoo uses, wraps each environment in ``Monitor`` first and applies
-the zoo's ``env_wrapper`` *around* it, so an ordinary wrapper's info never reaches the monitor
-file. :func:`monitor_episode_cost` is an ``env_wrapper`` that instead slips
-:class:`~sb3_lyapunov.evaluation.monitor.EpisodeCostInfo` (running sums ``info["ep_cost"]`` and
-``info["ep_violations"]``) *beneath* that ``Monitor``; with ``info_keywords`` set to
-:data:`~sb3_lyapunov.evaluation.monitor.MONITOR_KEYWORDS`, the monitor files get the columns
-``ep_cost`` and ``ep_violations`` beside ``r``, ``l`` and ``t``. In a hyperparameter file:
+SB3's ``make_vec_env``, which RL Zoo uses, wraps each environment in ``Monitor`` first and applies the zoo's
+``env_wrapper`` *around* it, so an ordinary wrapper's info never reaches the monitor file. :func:`monitor_episode_cost`
+is an ``env_wrapper`` that instead slips :class:`~sb3_lyapunov.evaluation.monitor.EpisodeCostInfo` (running sums
+``info["ep_cost"]`` and ``info["ep_violations"]``) *beneath* that ``Monitor``; with ``info_keywords`` set to
+:data:`~sb3_lyapunov.evaluation.monitor.MONITOR_KEYWORDS`, the monitor files get the columns ``ep_cost`` and
+``ep_violations`` beside ``r``, ``l`` and ``t`` (docs/rl_zoo.md). In a hyperparameter file:
 
 .. code-block:: yaml
 

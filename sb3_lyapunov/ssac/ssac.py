@@ -59,13 +59,10 @@ class SSAC(SafeSAC):
     :param lambda_init: Initial Lagrange multiplier.
     :param lambda_learning_rate: Learning rate (or schedule) of the multiplier's optimizer.
     :param lambda_max: Upper bound of the multiplier.
-    :param lambda_parameterization: ``"log"`` (default, as the authors' code): Adam on ``log(lambda)``, steps of
-        a constant factor whatever the size of the violation; ``"linear"``: plain gradient ascent on ``lambda``,
-        the literal update of Algorithm 1 (too slow at the paper's rate, see docs/results.md). See
-        :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
-    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"`` (each optimizer step checked
-        before it is taken), ``"call"`` (state copied per call, restored on failure) or ``"auto"`` (default:
-        ``"step"`` on a CPU); see :mod:`sb3_lyapunov.common.finite_guard`.
+    :param lambda_parameterization: ``"log"`` (default, the authors' code: Adam on ``log(lambda)``) or ``"linear"``
+        (Algorithm 1's gradient ascent on ``lambda``), see :class:`~sb3_lyapunov.common.lagrange.BoundedLagrangeMultiplier`.
+    :param finite_check: How ``train()`` keeps NaN/inf out of the model: ``"step"``, ``"call"`` or ``"auto"`` (default),
+        see :mod:`sb3_lyapunov.common.finite_guard`.
     :param use_sde: Whether to use generalized State Dependent Exploration.
     :param sde_sample_freq: Sample a new gSDE noise matrix every n steps (``-1``: only at rollout start).
     :param use_sde_at_warmup: Whether to use gSDE instead of uniform sampling during the warm-up phase.
@@ -196,13 +193,7 @@ class SSAC(SafeSAC):
     def _safety_critic_step(
         self, replay: CostReplayBufferSamples, next_actions: th.Tensor, logs: dict[str, list[th.Tensor]]
     ) -> None:
-        """
-        The TD step of the cost critic on the replay rows.
-
-        :param replay: The replay rows of the minibatch.
-        :param next_actions: ``a' ~ pi(s')`` of the Q target.
-        :param logs: Log key -> tensors of this ``train()`` call.
-        """
+        """The hook of :meth:`SafeSAC.train`: the TD step of the cost critic on the replay rows."""
         cost_target = self.cost_targets(replay.costs, replay.dones, replay.next_observations, next_actions)
         cost_critic_loss = 0.5 * F.mse_loss(self.cost_critic(replay.observations, replay.actions)[0], cost_target)
         self.finite_guard.step(self.cost_critic.optimizer, cost_critic_loss, "cost critic")
@@ -212,11 +203,7 @@ class SSAC(SafeSAC):
         self, data: CostReplayBufferSamples, actions: th.Tensor, batch_size: int, logs: dict[str, list[th.Tensor]]
     ) -> tuple[th.Tensor, th.Tensor]:
         """
-        :param data: The replay minibatch.
-        :param actions: ``pi(s)`` on it.
-        :param batch_size: Number of rows.
-        :param logs: Log key -> tensors of this ``train()`` call.
-        :return: ``mean Q_c(s, pi(s))`` and the constraint value ``mean Q_c(s, pi(s)) - cost_limit``.
+        The hook of :meth:`SafeSAC.train`: ``mean Q_c(s, pi(s))`` and the constraint value ``mean Q_c(s, pi(s)) - cost_limit``.
         """
         with frozen(self.cost_critic.parameters()):
             cost_value = self.cost_critic(data.observations, actions)[0].mean()
@@ -224,9 +211,7 @@ class SSAC(SafeSAC):
         return cost_value, cost_value - self.cost_limit
 
     def _safety_targets(self) -> list[tuple[nn.Module, nn.Module]]:
-        """
-        :return: The cost critic's Polyak target.
-        """
+        """:return: The cost critic's Polyak target."""
         return [(self.cost_critic, self.cost_critic_target)]
 
     def cost_value(self, observation: np.ndarray, n_action_samples: int = 16) -> np.ndarray:
