@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -64,7 +65,9 @@ def test_save_load(algo: type[BaseAlgorithm], tmp_path) -> None:
     model.save(tmp_path / "model.zip")
     loaded: Any = algo.load(tmp_path / "model.zip", device="cpu")
 
-    obs = np.stack([model.observation_space.sample() for _ in range(8)])
+    # States the task visits (its Box spans +-3.4e38, so observation_space.sample() overflows the networks)
+    env = gym.make(ENV_ID)
+    obs = np.stack([env.reset(seed=seed)[0] for seed in range(8)])
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     mine, theirs = saved_state(model), saved_state(loaded)
     assert mine.keys() == theirs.keys()
