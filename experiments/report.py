@@ -23,6 +23,7 @@ import argparse
 import contextlib
 import fcntl
 import glob
+import gzip
 import json
 import math
 import os
@@ -36,10 +37,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from stable_baselines3.common.monitor import load_results
 
 from experiments import DOCS, FIGURES, RESULTS, RUNS
 from sb3_lyapunov.common.trust_region import DualCase
+from sb3_lyapunov.evaluation.monitor import load_monitor_results
 
 #: Number format of the CSV tables.
 FLOAT_FORMAT = "%.6g"
@@ -90,7 +91,7 @@ def training_safety(result: dict[str, Any]) -> dict[str, float]:
         episode cost (all training episodes), and the mean return / cost / violations of the last 10 % of the training
         episodes.
     """
-    frame = load_results(run_folder(result))
+    frame = load_monitor_results(run_folder(result))
     last = frame.iloc[-max(1, len(frame) // 10) :]
     return {
         "train_episodes": len(frame),
@@ -248,7 +249,8 @@ def update_runs_csv(path: str, job_dir: str) -> None:
 
 
 #: What :func:`archive_job` keeps of a finished job, relative to its folder (``{run}``: its RL Zoo run folder): all that
-#: this report reads, without the model and the checkpoints.
+#: this report reads, without the model and the checkpoints. The monitor file is archived gzip-compressed
+#: (``0.monitor.csv.gz``): long on-policy runs write megabytes of episodes.
 ARCHIVED_FILES = (
     "result.json",
     "job.json",
@@ -259,6 +261,10 @@ ARCHIVED_FILES = (
     "{run}/0.monitor.csv",
     "{run}/progress.csv",
 )
+
+
+#: The monitor file's suffix (SB3's ``Monitor.EXT``).
+MONITOR_EXT = "monitor.csv"
 
 
 def archive_job(job_dir: str, archive: str) -> str:
@@ -283,7 +289,11 @@ def archive_job(job_dir: str, archive: str) -> str:
         source = os.path.join(job_dir, name)
         if os.path.exists(source):
             os.makedirs(os.path.dirname(os.path.join(target, name)), exist_ok=True)
-            shutil.copyfile(source, os.path.join(target, name))
+            if name.endswith(MONITOR_EXT):
+                with open(source, "rb") as plain, gzip.GzipFile(os.path.join(target, name) + ".gz", "wb", mtime=0) as packed:
+                    shutil.copyfileobj(plain, packed)
+            else:
+                shutil.copyfile(source, os.path.join(target, name))
     return target
 
 

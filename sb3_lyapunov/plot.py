@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
-from stable_baselines3.common.monitor import LoadMonitorResultsError, load_results
+from stable_baselines3.common.monitor import LoadMonitorResultsError
 
-from sb3_lyapunov.evaluation.monitor import EP_COST_KEY, EP_VIOLATIONS_KEY
+from sb3_lyapunov.evaluation.monitor import EP_COST_KEY, EP_VIOLATIONS_KEY, load_monitor_results
 from sb3_lyapunov.evaluation.recovery import load_recovery_csv
 
 #: Metric column -> axis label of the learning-curve panels.
@@ -95,14 +95,14 @@ def find_runs(log_folder: str, env_id: str, algos: Sequence[str] | None = None) 
 
 def load_monitor_run(run_dir: str) -> pd.DataFrame:
     """
-    One run's episodes from its monitor files (SB3's ``load_results``), in order of time.
+    One run's episodes from its monitor files (``*.monitor.csv``, or gzip-compressed), in order of time.
 
     :param run_dir: Folder holding ``*.monitor.csv``.
     :return: Columns ``timesteps`` (cumulative episode lengths), ``return``, and ``cost`` and
         ``violations`` when the files have ``ep_cost`` / ``ep_violations``.
     """
     try:
-        frame = load_results(run_dir)
+        frame = load_monitor_results(run_dir)
     except LoadMonitorResultsError:
         raise FileNotFoundError(f"no *.monitor.csv in {run_dir!r}") from None
     out = pd.DataFrame({"timesteps": np.cumsum(frame["l"].to_numpy()), "return": frame["r"].to_numpy()})

@@ -228,7 +228,7 @@ def test_archive_job_keeps_what_the_report_reads_and_not_the_model(tmp_path):
 
     assert archived == str(tmp_path / "archive" / "offpolicy_CartPoleSafe-v0" / "lsac_seed3")
     files = sorted(str(path.relative_to(archived)) for path in pathlib.Path(archived).rglob("*") if path.is_file())
-    run_files = ["logs/lsac/CartPoleSafe-v0_1/0.monitor.csv", "logs/lsac/CartPoleSafe-v0_1/progress.csv"]
+    run_files = ["logs/lsac/CartPoleSafe-v0_1/0.monitor.csv.gz", "logs/lsac/CartPoleSafe-v0_1/progress.csv"]
     assert files == sorted([*run_files, "recovery.csv", "recovery.csv.json", "result.json"])
     # The archive is a runs folder: the report reads the same row from it as from the original.
     (loaded,) = report.load_jobs(str(tmp_path / "archive"))

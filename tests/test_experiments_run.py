@@ -292,7 +292,7 @@ def test_run_job_of_a_finished_job_puts_its_row_and_archive_in_place(tmp_path):
     assert pd.read_csv(csv)[["experiment", "group", "seed", "final_violations"]].values.tolist() == [["final", "sac", 2, 2.0]]
     archived = archive / "final" / "sac_seed2"
     assert json.loads((archived / "result.json").read_text())["final"] == final
-    assert (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "0.monitor.csv").exists()
+    assert (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "0.monitor.csv.gz").exists()
     assert not (archived / "logs" / "sac" / "CartPoleSafe-v0_1" / "CartPoleSafe-v0.zip").exists(), "no model"
 
 

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import glob
+import gzip
 import os
 import shutil
 import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from sb3_lyapunov import cli, plot
@@ -53,6 +55,18 @@ def test_bands_from_monitor_files_and_evaluations():
     np.testing.assert_allclose(smooth["return"]["lsac"].mean[:2], [10.0, 60.0])
     with pytest.raises(ValueError, match="source"):
         learning_bands(runs, "tensorboard")
+
+
+def test_a_gzip_compressed_monitor_file_reads_as_the_plain_one(tmp_path):
+    """The experiments' archive keeps monitor files as ``0.monitor.csv.gz``; plots and reports read them the same."""
+    run = find_runs(LOGS, "CartPoleSafe-v0")["lsac"][0]
+    for name in glob.glob(os.path.join(run, "*.monitor.csv")):
+        with open(name, "rb") as plain, gzip.open(tmp_path / (os.path.basename(name) + ".gz"), "wb") as packed:
+            shutil.copyfileobj(plain, packed)
+    assert glob.glob(str(tmp_path / "*.monitor.csv.gz"))
+    expected, compressed = plot.load_monitor_run(run), plot.load_monitor_run(str(tmp_path))
+    assert len(expected) > 0
+    pd.testing.assert_frame_equal(compressed, expected)
 
 
 def test_recovery_bands_average_the_seeds_of_a_folder():

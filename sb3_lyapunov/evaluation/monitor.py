@@ -16,10 +16,16 @@ ep_violations``, which ``python -m sb3_lyapunov.plot learning`` reads.
 
 from __future__ import annotations
 
+import glob
+import gzip
+import os
+import shutil
+import tempfile
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
-from stable_baselines3.common.monitor import Monitor
+import pandas as pd
+from stable_baselines3.common.monitor import Monitor, load_results
 
 from sb3_lyapunov.common.cost import get_cost, get_violation, vec_env_name
 
@@ -27,6 +33,27 @@ from sb3_lyapunov.common.cost import get_cost, get_violation, vec_env_name
 EP_COST_KEY = "ep_cost"
 EP_VIOLATIONS_KEY = "ep_violations"
 MONITOR_KEYWORDS = (EP_COST_KEY, EP_VIOLATIONS_KEY)
+
+
+def load_monitor_results(path: str) -> pd.DataFrame:
+    """
+    SB3's :func:`~stable_baselines3.common.monitor.load_results`, which also reads gzip-compressed monitor files
+    (``*.monitor.csv.gz``, as ``experiments/results/archive`` keeps them).
+
+    :param path: Folder holding the monitor file(s).
+    :return: The episodes of all files, in order of time.
+    :raises LoadMonitorResultsError: When the folder holds no monitor file.
+    """
+    compressed = sorted(glob.glob(os.path.join(path, "*" + Monitor.EXT + ".gz")))
+    if not compressed:
+        return load_results(path)
+    with tempfile.TemporaryDirectory() as folder:
+        for name in glob.glob(os.path.join(path, "*" + Monitor.EXT)):
+            shutil.copy(name, folder)
+        for name in compressed:
+            with gzip.open(name, "rb") as source, open(os.path.join(folder, os.path.basename(name)[:-3]), "wb") as target:
+                shutil.copyfileobj(source, target)
+        return load_results(folder)
 
 
 class EpisodeCostInfo(gym.Wrapper):
