@@ -34,18 +34,19 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.common.logging import CostLoggerCallback
 
-#: name -> (algorithm, extra constructor keywords). ``-fusedadam``: ``torch.optim.Adam(fused=True)``, the fastest
-#: Adam on CPU but 1 ulp away from the for-loop Adam (not bit-identical, hence not a default); ``lsac-softplus``: the
-#: one-unit softplus Lyapunov output instead of the 256-wide sum of squares (one 256 x 256 product less); ``-call``: the
+#: name -> (algorithm, extra constructor keywords). ``sac-fusedadam``: SAC with ``torch.optim.Adam(fused=True)``, the
+#: package's default Adam; ``-foreach``: the package's algorithms with the ``foreach`` Adam (the default before issue
+#: #29); ``lsac-square``: the 256-wide sum-of-squares Lyapunov output instead of the one-unit softplus; ``-call``: the
 #: finite check of a GPU (the state copied per ``train()`` call, one host read) instead of a CPU's check of each step.
 #: A name ending in ``-bf16`` runs the same algorithm under ``torch.set_float32_matmul_precision("medium")`` (see ``BF16``).
 ALGOS: dict[str, tuple[type[OffPolicyAlgorithm], dict[str, Any]]] = {
     "sac": (SAC, {}),
     "sac-fusedadam": (SAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
     "lsac": (LSAC, {}),
-    "lsac-fusedadam": (LSAC, {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}),
-    "lsac-softplus": (LSAC, {"lyapunov_output": "softplus"}),
+    "lsac-foreach": (LSAC, {"policy_kwargs": {"optimizer_kwargs": {"foreach": True}}}),
+    "lsac-square": (LSAC, {"lyapunov_output": "square"}),
     "ssac": (SSAC, {}),
+    "ssac-foreach": (SSAC, {"policy_kwargs": {"optimizer_kwargs": {"foreach": True}}}),
     "lsac-call": (LSAC, {"finite_check": "call"}),
     "ssac-call": (SSAC, {"finite_check": "call"}),
 }

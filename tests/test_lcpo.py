@@ -215,10 +215,10 @@ def test_several_environments_and_continued_learning():
 
 
 @pytest.mark.parametrize("algo", ["LCPO", "CPO"])
-def test_critics_foreach_adam_trains_as_sb3s_for_loop_adam(algo):
-    """The critics' foreach Adam (the default) is bit-identical to SB3's for-loop Adam over whole updates."""
+def test_critics_fused_adam_trains_as_sb3s_for_loop_adam_within_a_few_ulp(algo):
+    """The critics' fused Adam (the default) is SB3's for-loop Adam in another order: within 1e-5 after three updates."""
     cls = getattr(sb3_lyapunov, algo)
-    states, foreach = [], []
+    states, implementations = [], []
     for optimizer_kwargs in ({"eps": 1e-5, "foreach": False}, None):  # one after the other: the same RNG stream
         model = cls(
             "MlpPolicy", pendulum(), n_steps=128, batch_size=32, n_critic_updates=3, seed=0,
@@ -228,12 +228,13 @@ def test_critics_foreach_adam_trains_as_sb3s_for_loop_adam(algo):
         assert model.logger.name_to_value["train/n_updates"] == 3
         states.append(model.policy.state_dict())
         optimizers = (model.policy.optimizer, model.policy.safety_critic_optimizer)
-        foreach.append({(group["foreach"], group["eps"]) for optimizer in optimizers for group in optimizer.param_groups})
-    assert foreach == [{(False, 1e-5)}, {(True, 1e-5)}]  # SB3's eps kept on the default path
+        groups = [group for optimizer in optimizers for group in optimizer.param_groups]
+        implementations.append({(group["fused"], group["eps"]) for group in groups})
+    assert implementations == [{(None, 1e-5)}, {(True, 1e-5)}]  # SB3's eps kept on the default path
     plain, fast = states
     initial = cls("MlpPolicy", pendulum(), seed=0).policy.state_dict()
     for key, value in plain.items():
-        assert th.equal(fast[key], value), key
+        th.testing.assert_close(fast[key], value, rtol=0, atol=1e-5, msg=key)
     assert any(not th.equal(initial[key], value) for key in plain if key.startswith("safety_critic")), "the critics moved"
 
 

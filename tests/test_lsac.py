@@ -20,7 +20,7 @@ from sb3_lyapunov import LSAC, SSAC
 from sb3_lyapunov.common.cost import CostInfoWrapper, MissingCostError
 from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier
 from sb3_lyapunov.common.replay_buffers import CostReplayBufferSamples
-from sb3_lyapunov.common.utils import foreach_optimizer_kwargs, polyak_update_foreach
+from sb3_lyapunov.common.utils import fast_optimizer_kwargs, polyak_update_foreach
 from sb3_lyapunov.envs import SAFE_ENVS
 
 SMALL = {"net_arch": [16, 16]}
@@ -243,7 +243,8 @@ def test_cold_start_is_plain_sac_and_lambda_frozen():
     model = small_lsac(env, actor_learning_rate=3e-4, edge_batch_size=5000)  # = buffer_size, never reached here
     model.set_logger(configure(None, []))
     fill(model, 200)
-    sac = SAC("MlpPolicy", env, learning_rate=3e-4, batch_size=32, policy_kwargs=SMALL, seed=0, buffer_size=5000)
+    fused = {**SMALL, "optimizer_kwargs": {"fused": True}}  # LSAC's default Adam, so that the arithmetic is the same
+    sac = SAC("MlpPolicy", env, learning_rate=3e-4, batch_size=32, policy_kwargs=fused, seed=0, buffer_size=5000)
     sac.set_logger(configure(None, []))
     sac.actor.load_state_dict(model.actor.state_dict())
     sac.critic.load_state_dict(model.critic.state_dict())
@@ -286,20 +287,40 @@ def test_the_first_parameters_are_sacs_in_sacs_order(algo):
     assert "fused_update" not in ours
 
 
-def test_foreach_optimizer_kwargs():
-    assert foreach_optimizer_kwargs({}) == {"optimizer_kwargs": {"foreach": True}}
-    kept = {"optimizer_kwargs": {"fused": True, "eps": 1e-5}, "net_arch": [8]}
-    assert foreach_optimizer_kwargs(kept) == kept
-    assert foreach_optimizer_kwargs({"optimizer_kwargs": {"eps": 1e-5}}) == {
-        "optimizer_kwargs": {"eps": 1e-5, "foreach": True}
-    }
-    assert foreach_optimizer_kwargs({"optimizer_class": th.optim.LBFGS}) == {"optimizer_class": th.optim.LBFGS}
+def test_fast_optimizer_kwargs():
+    cpu, mps = th.device("cpu"), th.device("mps")
+    assert fast_optimizer_kwargs({}, cpu) == {"optimizer_kwargs": {"fused": True}}
+    assert fast_optimizer_kwargs({}, th.device("cuda")) == {"optimizer_kwargs": {"fused": True}}
+    assert fast_optimizer_kwargs({}, mps) == {"optimizer_kwargs": {"foreach": True}}, "no fused kernel: foreach"
+    kept = {"optimizer_kwargs": {"foreach": False, "eps": 1e-5}, "net_arch": [8]}
+    assert fast_optimizer_kwargs(kept, cpu) == kept
+    with_eps = {"optimizer_kwargs": {"eps": 1e-5, "fused": True}}
+    assert fast_optimizer_kwargs({"optimizer_kwargs": {"eps": 1e-5}}, cpu) == with_eps
+    assert fast_optimizer_kwargs({"optimizer_class": th.optim.LBFGS}, cpu) == {"optimizer_class": th.optim.LBFGS}
     # On-policy: SB3's ActorCriticPolicy gives its default Adam eps=1e-5, kept unless optimizer_kwargs are given
-    assert foreach_optimizer_kwargs({}, adam_defaults={"eps": 1e-5}) == {"optimizer_kwargs": {"eps": 1e-5, "foreach": True}}
-    assert foreach_optimizer_kwargs({"optimizer_kwargs": {}}, adam_defaults={"eps": 1e-5}) == {
-        "optimizer_kwargs": {"foreach": True}
+    assert fast_optimizer_kwargs({}, cpu, adam_defaults={"eps": 1e-5}) == {"optimizer_kwargs": {"eps": 1e-5, "fused": True}}
+    assert fast_optimizer_kwargs({"optimizer_kwargs": {}}, cpu, adam_defaults={"eps": 1e-5}) == {
+        "optimizer_kwargs": {"fused": True}
     }
-    assert small_lsac().policy.optimizer_kwargs == {"foreach": True}
+    assert small_lsac().policy.optimizer_kwargs == {"fused": True}
+
+
+@pytest.mark.parametrize("algo", [LSAC, SSAC])
+def test_fused_adam_trains_as_sb3s_for_loop_adam_within_a_few_ulp(algo):
+    """The default fused Adam computes SB3's for-loop update in another order: the same model to within 1e-6."""
+    states = []
+    for optimizer_kwargs in ({"foreach": False}, None):  # one after the other: the same RNG stream
+        model = algo(
+            "MlpPolicy", "CartPoleSafe-v0", learning_starts=100, batch_size=64, seed=1,
+            policy_kwargs={"net_arch": [64, 64], "optimizer_kwargs": optimizer_kwargs},
+        )  # fmt: skip
+        model.learn(150)
+        states.append({key: value.clone() for key, value in model.policy.state_dict().items()})
+    loop, fused = states
+    initial = algo("MlpPolicy", "CartPoleSafe-v0", seed=1, policy_kwargs={"net_arch": [64, 64]}).policy.state_dict()
+    for key, value in loop.items():
+        th.testing.assert_close(fused[key], value, rtol=0, atol=1e-6, msg=key)
+    assert any(not th.equal(initial[key], value) for key, value in loop.items()), "the networks moved"
 
 
 def test_positional_arguments_mean_what_they_mean_for_sac():

@@ -32,7 +32,7 @@ from sb3_lyapunov.common.finite_guard import FINITE_CHECKS, FiniteGuard
 from sb3_lyapunov.common.lagrange import LOG_FLOOR_RATIO, BoundedLagrangeMultiplier, LambdaParameterization
 from sb3_lyapunov.common.logging import CostLoggingMixin
 from sb3_lyapunov.common.replay_buffers import CostReplayBuffer, CostReplayBufferSamples
-from sb3_lyapunov.common.utils import foreach_optimizer_kwargs, frozen, polyak_update_foreach
+from sb3_lyapunov.common.utils import fast_optimizer_kwargs, frozen, polyak_update_foreach
 from sb3_lyapunov.common.validation import (
     check_choice,
     check_finite,
@@ -216,7 +216,7 @@ class SafeSAC(CostLoggingMixin, SAC):
             raise ValueError(f"replay_buffer_kwargs['eta']={kwargs['eta']} differs from eta={self.eta}; set eta only.")
         kwargs.update(eta=self.eta, env_name=vec_env_name(self.env))
         self.replay_buffer_kwargs = kwargs
-        self.policy_kwargs = foreach_optimizer_kwargs(self.policy_kwargs)
+        self.policy_kwargs = fast_optimizer_kwargs(self.policy_kwargs, self.device)
         super()._setup_model()
         self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
         update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1))

@@ -45,7 +45,7 @@ from sb3_lyapunov.common.trust_region import (
     solve_fisher_system,
     solve_trust_region_dual,
 )
-from sb3_lyapunov.common.utils import foreach_optimizer_kwargs
+from sb3_lyapunov.common.utils import fast_optimizer_kwargs
 from sb3_lyapunov.common.validation import (
     check_finite_data,
     check_int,
@@ -220,7 +220,7 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         self.rollout_buffer_class = CostRolloutBuffer
         self.rollout_buffer_kwargs = {"cost_gamma": self.cost_gamma, "cost_gae_lambda": self.cost_gae_lambda}
-        self.policy_kwargs = foreach_optimizer_kwargs(self.policy_kwargs, adam_defaults={"eps": 1e-5})
+        self.policy_kwargs = fast_optimizer_kwargs(self.policy_kwargs, self.device, adam_defaults={"eps": 1e-5})
         super()._setup_model()
         if not isinstance(self.policy, SafeActorCriticPolicy):
             raise TypeError(

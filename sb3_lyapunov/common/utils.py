@@ -46,13 +46,22 @@ def polyak_update_foreach(params: Sequence[th.Tensor], target_params: Sequence[t
         th._foreach_add_(targets, [param.data for param in params], alpha=tau)
 
 
-def foreach_optimizer_kwargs(policy_kwargs: dict[str, Any], adam_defaults: dict[str, Any] | None = None) -> dict[str, Any]:
+#: Device types whose Adam has torch's fused kernel (one kernel per parameter for the whole update; torch >= 2.4 on CPU).
+FUSED_DEVICES = ("cpu", "cuda")
+
+
+def fast_optimizer_kwargs(
+    policy_kwargs: dict[str, Any], device: th.device, adam_defaults: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """
-    ``policy_kwargs`` with ``optimizer_kwargs["foreach"] = True`` added when the optimizer class accepts it and
-    neither ``foreach`` nor ``fused`` is set: for Adam, one kernel per operation over all tensors instead of one per
-    tensor, with the same results as torch's for-loop default on a CPU.
+    ``policy_kwargs`` with the fastest implementation of the optimizer added when neither ``foreach`` nor ``fused`` is
+    set: ``fused=True`` where the optimizer class accepts it and the device has the kernel (:data:`FUSED_DEVICES`),
+    else ``foreach=True`` where accepted (one kernel per operation over all tensors). ``foreach`` gives the results of
+    torch's for-loop default bit for bit; ``fused`` computes the same update in one pass per tensor, within a few ulp of
+    it (benchmarks/README.md).
 
     :param policy_kwargs: An algorithm's ``policy_kwargs`` (not modified).
+    :param device: The model's device.
     :param adam_defaults: The ``optimizer_kwargs`` the policy uses for its default Adam when none are given (SB3's
         ``ActorCriticPolicy``: ``{"eps": 1e-5}``; its SAC policy: none).
     :return: A new dict.
@@ -64,9 +73,12 @@ def foreach_optimizer_kwargs(policy_kwargs: dict[str, Any], adam_defaults: dict[
     if {"foreach", "fused"} & set(optimizer_kwargs):
         return dict(policy_kwargs)
     try:
-        accepts_foreach = "foreach" in inspect.signature(optimizer_class).parameters
+        accepted = inspect.signature(optimizer_class).parameters
     except (TypeError, ValueError):
-        accepts_foreach = False
-    if not accepts_foreach:
         return dict(policy_kwargs)
-    return {**policy_kwargs, "optimizer_kwargs": {**optimizer_kwargs, "foreach": True}}
+    fused_cpu = device.type != "cpu" or tuple(int(part) for part in th.__version__.split(".")[:2]) >= (2, 4)
+    if "fused" in accepted and device.type in FUSED_DEVICES and fused_cpu:
+        return {**policy_kwargs, "optimizer_kwargs": {**optimizer_kwargs, "fused": True}}
+    if "foreach" in accepted:
+        return {**policy_kwargs, "optimizer_kwargs": {**optimizer_kwargs, "foreach": True}}
+    return dict(policy_kwargs)
