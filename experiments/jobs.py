@@ -311,6 +311,7 @@ def longer_budget(steps: int = 100_000, seeds: tuple[int, ...] = (0,)) -> list[J
 
 #: The final on-policy comparison (issue 14): budgets at which CPO learns, batch 10 000 (the zoo files' default).
 FINAL_ON_POLICY_STEPS: dict[str, int] = {"CartPoleSafe-v0": 600_000, "PointCircle-v0": 500_000}
+FINAL_ON_POLICY_STEPS.update({"HalfCheetahSafe-v0": 1_000_000, "AntSafe-v0": 1_000_000})  # issue #27: >= 1M steps
 FINAL_ON_POLICY_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -325,7 +326,7 @@ def on_policy_final(
     The final LCPO vs CPO comparison (claim (b), ``variants/onpolicy_final.yml``): LCPO's recommended formulation
     (group ``lcpo``) and CPO (``cpo``) on every seed, the paper's exact LCPO (``lcpo_paper``) on ``paper_seeds``.
 
-    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param env_id: A task of ``FINAL_ON_POLICY_STEPS``.
     :param steps: Training steps per run (``None``: ``FINAL_ON_POLICY_STEPS``).
     :param seeds: Seeds of ``lcpo`` and ``cpo``.
     :param paper_seeds: Seeds of ``lcpo_paper``.
@@ -346,6 +347,8 @@ def on_policy_final(
 #: The 5-seed decision between LSAC's default and the softplus head (``decide-lsac-<task>``), and the final
 #: off-policy comparison: budgets and seeds.
 DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
+#: The final comparison beyond the toy tasks (issue #28): at least 100 000 steps, raised where SAC is still safe there.
+DECIDE_STEPS.update({"HalfCheetahSafe-v0": 100_000, "AntSafe-v0": 100_000, "QuadrotorSafe-v0": 100_000})
 DECIDE_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -369,7 +372,7 @@ def off_policy_final(
     seeds, budget and training starts (:func:`final_train_env_kwargs`), evaluated on the task as :func:`off_policy`
     (recovery on CartPole-Safe and Point-Circle, LSAC's certificate).
 
-    :param env_id: ``CartPoleSafe-v0`` or ``PointCircle-v0``.
+    :param env_id: A task of ``DECIDE_STEPS``.
     :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
     :param seeds: Seeds.
     :param experiment: Experiment name (default ``offpolicy_<env>``, as the CPU-scale runs: use another runs folder).

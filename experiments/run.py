@@ -106,8 +106,8 @@ INVESTIGATIONS = {
 }
 EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short in ENVS]
 EXPERIMENTS += ["ablation", "investigate-budget", *INVESTIGATIONS]
-EXPERIMENTS += ["onpolicy-cartpole-final", "onpolicy-pointcircle-final"]
-EXPERIMENTS += ["offpolicy-cartpole-final", "offpolicy-pointcircle-final"]
+EXPERIMENTS += [f"onpolicy-{short}-final" for short in ("cartpole", "pointcircle", "halfcheetah", "ant")]
+EXPERIMENTS += [f"offpolicy-{short}-final" for short in ("cartpole", "pointcircle", "halfcheetah", "ant", "quadrotor")]
 EXPERIMENTS += [f"screen-{kind}-{short}" for kind in ("lsac", "ssac", "schedule") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
