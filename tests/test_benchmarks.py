@@ -69,3 +69,18 @@ def test_no_speed_variant_passes_a_removed_option(load_script):
     for script in sorted([*root.glob("benchmarks/*.py"), *root.glob("experiments/*.py"), *root.glob("examples/*.py")]):
         text = script.read_text()
         assert not [option for option in REMOVED if option in text], script
+
+
+def test_block_profile_counts_self_time_without_the_nested_blocks(load_script, monkeypatch):
+    blocks = load_script(VERSIONS.parent / "profile_blocks.py", "benchmark_profile_blocks")
+    clock = iter([0.0, 1.0, 3.0, 10.0, 20.0, 24.0])  # outer [0, 10] holds inner [1, 3]; outer again [20, 24]
+    monkeypatch.setattr(blocks.time, "perf_counter", lambda: next(clock))
+    timer = blocks.NestedTimer()
+    with timer("outer"):
+        pass  # disabled: not timed, the clock is not read
+    timer.enabled = True
+    with timer("outer"), timer("inner"):
+        pass
+    with timer("outer"):
+        pass
+    assert timer.totals == {"inner": 2.0, "outer": 8.0 + 4.0}
