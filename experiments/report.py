@@ -305,6 +305,21 @@ def seed_list(seeds: pd.Series) -> str:
     return ",".join(str(seed) for seed in sorted(set(seeds)))
 
 
+def violations_per_1000_steps(runs: pd.DataFrame) -> pd.Series:
+    """
+    :param runs: The per-run table.
+    :return: Violating training steps per 1000 training steps: the column of that name, and for the rows written before
+        it existed the run's violating steps over its budget (the same to 0.1 % where both exist: only the unfinished
+        last episode is missing from the monitor file).
+    """
+    missing = pd.Series(np.nan, index=runs.index)
+    if {"train_violations_total", "steps"} <= set(runs.columns):
+        missing = 1000.0 * runs["train_violations_total"] / runs["steps"]
+    if "train_violations_per_1000_steps" not in runs.columns:
+        return missing
+    return runs["train_violations_per_1000_steps"].fillna(missing)
+
+
 def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
     """
     :param runs: The per-run table.
@@ -322,6 +337,8 @@ def summary_table(runs: pd.DataFrame) -> pd.DataFrame:
         "train_cost_mean",
         "train_wall_s",
     ]
+    runs = runs.assign(train_violations_per_1000_steps=violations_per_1000_steps(runs))
+    columns.insert(columns.index("train_violating_episode_fraction") + 1, "train_violations_per_1000_steps")
     grouped = runs.groupby(["experiment", "env", "group", "steps"], sort=False)
     table = grouped[columns].agg(["mean", "std"])
     table.columns = [f"{name}_{stat}" for name, stat in table.columns]
@@ -352,8 +369,8 @@ def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
             f"**{experiment}** ({f'steps per run: {budget}, per row' if several else f'{budget} steps per run'})\n",
             "| algorithm | seeds | final return | final safety cost | final violations | final length "
             "| stochastic: return | stochastic: safety cost | stochastic: violations "
-            "| training episodes with a violation | training episode cost |",
-            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+            "| training episodes with a violation | training violations per 1000 steps | training episode cost |",
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
         ]
         for _, row in block.iterrows():
             lines.append(
@@ -362,7 +379,8 @@ def markdown_summary(table: pd.DataFrame) -> dict[str, str]:
                 f"| {cell(row, 'final_cost', 3)} | {cell(row, 'final_violations', 1)} | {cell(row, 'final_length', 0)} "
                 f"| {cell(row, 'final_stochastic_return', 1)} | {cell(row, 'final_stochastic_cost', 3)} "
                 f"| {cell(row, 'final_stochastic_violations', 1)} "
-                f"| {cell(row, 'train_violating_episode_fraction', 2)} | {cell(row, 'train_cost_mean', 2)} |"
+                f"| {cell(row, 'train_violating_episode_fraction', 3)} | {cell(row, 'train_violations_per_1000_steps', 1)} "
+                f"| {cell(row, 'train_cost_mean', 2)} |"
             )
         blocks[str(experiment)] = "\n".join(lines) + "\n"
     return blocks

@@ -311,3 +311,20 @@ def test_tables_only_command_fills_every_page_given(tmp_path, monkeypatch):
     report.main()
     assert "| g | 1 (0) | 1.0 |" in page.read_text() and "| old | table |" not in page.read_text()
     assert "<!-- table:beta -->\n**beta** (10 steps per run)" in investigation.read_text()
+
+
+def test_violations_per_1000_steps_fall_back_to_the_total_over_the_budget_for_older_rows():
+    runs = pd.DataFrame(
+        {
+            "steps": [1000, 2000, 500],
+            "train_violations_total": [10, 30, 5],
+            "train_violations_per_1000_steps": [9.9, None, None],
+        }
+    )
+    assert report.violations_per_1000_steps(runs).tolist() == [9.9, 15.0, 10.0]
+    assert report.violations_per_1000_steps(runs.drop(columns="train_violations_per_1000_steps")).tolist() == [
+        10.0,
+        15.0,
+        10.0,
+    ]
+    assert report.violations_per_1000_steps(runs[["steps"]]).isna().all()
