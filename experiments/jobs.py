@@ -349,6 +349,7 @@ def on_policy_final(
 DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
 #: The final comparison beyond the toy tasks (issue #28): at least 100 000 steps, raised where SAC is still safe there.
 DECIDE_STEPS.update({"HalfCheetahSafe-v0": 100_000, "AntSafe-v0": 100_000, "QuadrotorSafe-v0": 100_000})
+DECIDE_STEPS.update({"SafetyBallRun-v0": 100_000, "SafetyCarRun-v0": 100_000})  # Bullet-Safety-Gym (experiments/hyperparams)
 DECIDE_SEEDS = (0, 1, 2, 3, 4)
 
 

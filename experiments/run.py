@@ -41,6 +41,7 @@ import ctypes.util
 import importlib
 import json
 import os
+import pathlib
 import re
 import shutil
 import signal
@@ -108,6 +109,7 @@ EXPERIMENTS = [f"{kind}-{short}" for kind in ("offpolicy", "onpolicy") for short
 EXPERIMENTS += ["ablation", "investigate-budget", *INVESTIGATIONS]
 EXPERIMENTS += [f"onpolicy-{short}-final" for short in ("cartpole", "pointcircle", "halfcheetah", "ant")]
 EXPERIMENTS += [f"offpolicy-{short}-final" for short in ("cartpole", "pointcircle", "halfcheetah", "ant", "quadrotor")]
+EXPERIMENTS += ["offpolicy-ballrun-final", "offpolicy-carrun-final"]
 EXPERIMENTS += [f"screen-{kind}-{short}" for kind in ("lsac", "ssac", "schedule") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
@@ -117,6 +119,10 @@ EXPERIMENTS += ["screen-lcpo-t-cartpole", "screen-lcpo-t-pointcircle"]
 
 #: Third-party safe suites: the package whose import registers a task (``--gym-packages`` of the zoo), by task id.
 THIRD_PARTY_TASKS = {"bullet_safety_gym": re.compile(r"Safety(Ball|Car|Drone|Ant)(Run|Circle|Gather|Reach|Push)-v\d+")}
+#: The zoo's ``-conf`` files of the third-party tasks, one per algorithm (the package's zoo files hold its own tasks).
+THIRD_PARTY_HYPERPARAMS = pathlib.Path(__file__).resolve().parent / "hyperparams"
+#: The third-party tasks of the final off-policy comparison (``offpolicy-<short>-final``, issue #28).
+THIRD_PARTY_ENVS = {"ballrun": "SafetyBallRun-v0", "carrun": "SafetyCarRun-v0"}
 
 
 def env_package(env_id: str) -> str | None:
@@ -148,7 +154,7 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         final_env = ENVS[name.removeprefix("onpolicy-").removesuffix("-final")]
         return on_policy_final(final_env, steps, seeds) if seeds else on_policy_final(final_env, steps)
     if name.startswith("offpolicy-") and name.endswith("-final"):
-        final_env = ENVS[name.removeprefix("offpolicy-").removesuffix("-final")]
+        final_env = {**ENVS, **THIRD_PARTY_ENVS}[name.removeprefix("offpolicy-").removesuffix("-final")]
         return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
     if name.startswith("investigate-ssac-fixed-lambda-"):
         return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
@@ -188,7 +194,7 @@ def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_
     command += ["--checkpoint-every", str(checkpoint_every), "--algo", job.algo, "--env", job.env_id]
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
     if env_package(job.env_id):
-        command += ["--gym-packages", env_package(job.env_id)]
+        command += ["--gym-packages", env_package(job.env_id), "-conf", str(THIRD_PARTY_HYPERPARAMS / f"{job.algo}.yml")]
     env_kwargs = {**dict(job.env_kwargs), **dict(job.train_env_kwargs)}
     if env_kwargs:
         command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in env_kwargs.items()]]
