@@ -31,9 +31,11 @@ import numpy as np
 import pandas as pd
 
 from experiments import RESULTS
+from experiments.report import violations_per_1000_steps
 
 #: The metrics compared by default: final safety, training safety and final return.
-METRICS = ["final_violations", "final_cost", "train_violating_episode_fraction", "final_return"]
+METRICS = ["final_violations", "final_cost", "train_violating_episode_fraction", "train_violations_per_1000_steps"]
+METRICS += ["final_return"]
 #: Above this many splits the permutation test draws this many at random instead of enumerating them.
 MAX_SPLITS = 200_000
 
@@ -172,6 +174,7 @@ def main() -> None:
         metrics = args.metrics or [column for column in runs.columns if column.startswith("recovery@")]
     else:
         runs, metrics = pd.read_csv(args.runs_csv), args.metrics or METRICS
+        runs = runs.assign(train_violations_per_1000_steps=violations_per_1000_steps(runs))  # older rows: from the total
     table = comparison_table(runs, args.experiment, args.reference, metrics)
     print(f"**{args.experiment}**: {args.reference} against each other learner\n")
     print(markdown_comparison(table), end="")
