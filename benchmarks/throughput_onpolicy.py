@@ -5,7 +5,8 @@ critic epochs, gradients, conjugate gradient, line search) is timed ``--repeats`
 ``--warmup`` untimed updates, the algorithms taking turns. TRPO gets the same actor (64, 32) tanh and value
 (256, 128) network, critic epochs, minibatch size, conjugate-gradient and line-search settings.
 ``--policy-step-only`` sets ``n_critic_updates=0`` to time the trust-region step alone (LCPO and CPO also fit
-a second critic, TRPO does not). ``--bf16`` adds a ``-bf16`` variant of each, timed with float32 matmuls computed
+a second critic, TRPO does not). ``--foreach`` adds LCPO and CPO with the ``foreach`` Adam (the default is fused).
+``--bf16`` adds a ``-bf16`` variant of each, timed with float32 matmuls computed
 in bfloat16 (``torch.set_float32_matmul_precision("medium")``).
 
 ::
@@ -57,6 +58,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--n-critic-updates", type=int, default=10)
     parser.add_argument("--policy-step-only", action="store_true", help="n_critic_updates=0: time the trust-region step")
     parser.add_argument("--bf16", action="store_true", help="also time every algorithm with bf16 matmuls ('-bf16')")
+    parser.add_argument("--foreach", action="store_true", help="also time LCPO and CPO with the foreach Adam ('-foreach')")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     th.set_num_threads(1)
@@ -81,6 +83,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         models[f"TRPO{suffix}"] = TRPO("MlpPolicy", gym.make(args.env), policy_kwargs=trpo_policy, **common)
         models[f"LCPO{suffix}"] = LCPO("MlpPolicy", gym.make(args.env), **common)
         models[f"CPO{suffix}"] = CPO("MlpPolicy", gym.make(args.env), **common)
+    if args.foreach:  # the Adam of the package before issue #29 (its default is fused)
+        foreach = {"optimizer_kwargs": {"eps": 1e-5, "foreach": True}}
+        models["LCPO-foreach"] = LCPO("MlpPolicy", gym.make(args.env), policy_kwargs=foreach, **common)
+        models["CPO-foreach"] = CPO("MlpPolicy", gym.make(args.env), policy_kwargs=foreach, **common)
     for name, model in models.items():
         with matmul_precision(name):
             _prepare(model, args.batch, args.warmup)
