@@ -315,6 +315,10 @@ FINAL_ON_POLICY_STEPS.update({"HalfCheetahSafe-v0": 1_000_000, "AntSafe-v0": 1_0
 FINAL_ON_POLICY_SEEDS = (0, 1, 2, 3, 4)
 
 
+#: The formulations of the final on-policy comparison kept for reference (run on its ``paper_seeds`` only).
+REFERENCE_ON_POLICY_VARIANTS = ("lcpo_paper", "lcpo_in_edge")
+
+
 def on_policy_final(
     env_id: str,
     steps: int | None = None,
@@ -323,13 +327,14 @@ def on_policy_final(
     experiment: str | None = None,
 ) -> list[Job]:
     """
-    The final LCPO vs CPO comparison (claim (b), ``variants/onpolicy_final.yml``): LCPO's recommended formulation
-    (group ``lcpo``) and CPO (``cpo``) on every seed, the paper's exact LCPO (``lcpo_paper``) on ``paper_seeds``.
+    The final LCPO vs CPO comparison (claim (b), ``variants/onpolicy_final.yml``): LCPO's default, LCPO-T (group
+    ``lcpo``), its control (``lcpo_control``) and CPO (``cpo``) on every seed; the paper's exact LCPO
+    (``lcpo_paper``) and its ``in_edge`` + ramp formulation (``lcpo_in_edge``) on ``paper_seeds``.
 
     :param env_id: A task of ``FINAL_ON_POLICY_STEPS``.
     :param steps: Training steps per run (``None``: ``FINAL_ON_POLICY_STEPS``).
     :param seeds: Seeds of ``lcpo`` and ``cpo``.
-    :param paper_seeds: Seeds of ``lcpo_paper``.
+    :param paper_seeds: Seeds of ``lcpo_paper`` and ``lcpo_in_edge``.
     :param experiment: Experiment name (default ``onpolicy_<env>``, as the CPU-scale runs: use another runs folder).
     :return: The jobs, seed-major.
     """
@@ -339,7 +344,7 @@ def on_policy_final(
         job
         for seed in seeds
         for label, variant in load_variants("onpolicy_final").items()
-        if label != "lcpo_paper" or seed in paper_seeds
+        if label not in REFERENCE_ON_POLICY_VARIANTS or seed in paper_seeds
         for job in variant_jobs(name, {label: variant}, env_id, n, (seed,), certificate=variant.algo == "lcpo")
     ]
 
@@ -452,7 +457,8 @@ LCPO_T_SCREEN_SEEDS = (0, 1)
 def screen_lcpo_t(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = LCPO_T_SCREEN_SEEDS) -> list[Job]:
     """
     Issue #27's screen (``screen-lcpo-t-<task>``): LCPO-T (``lcpo_t``), its control without the boundary terms
-    (``lcpo_t_control``), LCPO-T with the excess contraction 0.5 (``lcpo_t_kappa=0.5``) and the zoo's CPO (``cpo``), at
+    (``lcpo_t_control``), LCPO-T with the excess contraction 0.5 (``lcpo_t_kappa=0.5``), the sweep of its tolerance
+    (``lcpo_t_budget=0.3``, ``lcpo_t_budget=3``) and the zoo's CPO (``cpo``), at
     the batch of the issue's prototype (``n_steps`` 4000 x 75 iterations on CartPole-Safe, 5000 x 50 on Point-Circle),
     final evaluation only, as :func:`screen`.
 

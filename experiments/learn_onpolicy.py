@@ -121,7 +121,13 @@ def lyapunov_output_check(env_id: str, output: str, seed: int, n_steps: int = 20
     :return: ``(dead fraction, squared error)`` on the rollout's positive-cost states (NaN if there is none).
     """
     model = LCPO(
-        "MlpPolicy", gym.make(env_id), n_steps=n_steps, seed=seed, device="cpu", policy_kwargs={"safety_output": output}
+        "MlpPolicy",
+        gym.make(env_id),
+        constraint_form="paper",  # the form whose Lyapunov network is fitted to the cost itself
+        n_steps=n_steps,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={"safety_output": output},
     )
     _, callback = model._setup_learn(n_steps)
     callback.init_callback(model)

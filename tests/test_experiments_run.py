@@ -27,6 +27,7 @@ import torch as th
 from experiments import child_env, resumable_train
 from experiments import run as run_py
 from experiments.jobs import Job, load_variants
+from sb3_lyapunov import LCPO
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -339,6 +340,28 @@ def test_fixed_lambda_ssac_is_the_final_comparisons_ssac_with_its_multiplier_hel
     assert {k: job.to_dict()[k] for k in same} == {k: ssac.to_dict()[k] for k in same}
     assert job.hyperparams == (*ssac.hyperparams, ("lambda_init", "80.0"), ("lambda_learning_rate", "1e-12"))
     assert job.experiment == "investigate_ssac_fixed_lambda" and not job.certificate
+
+
+def test_final_on_policy_comparison_runs_lcpos_default_its_control_and_cpo_on_every_seed():
+    jobs = run_py.build_jobs("onpolicy-halfcheetah-final", None, (0, 1), False)
+    groups = {seed: {j.group for j in jobs if j.seed == seed} for seed in (0, 1)}
+    assert groups == {0: {"lcpo", "lcpo_control", "cpo", "lcpo_paper", "lcpo_in_edge"}, 1: {"lcpo", "lcpo_control", "cpo"}}
+    forms = {j.group: dict(j.hyperparams).get("constraint_form") for j in jobs if j.seed == 0}
+    assert forms == {
+        "lcpo": "'telescoped'",
+        "lcpo_control": "'edge_cost'",
+        "cpo": None,
+        "lcpo_paper": "'paper'",
+        "lcpo_in_edge": "'paper'",
+    }
+    # the group `lcpo` is LCPO's default form with its defaults spelled out, as the zoo file gives it
+    default = LCPO("MlpPolicy", "HalfCheetahSafe-v0", device="cpu")
+    lcpo = dict(next(j for j in jobs if j.group == "lcpo").hyperparams)
+    assert {key: eval(value) for key, value in lcpo.items()} == {
+        key: getattr(default, key)
+        for key in ("constraint_form", "edge_budget", "absorbing_gamma", "edge_gamma", "edge_gae_lambda")
+    }
+    assert all(j.steps == 1_000_000 and j.experiment == "onpolicy_HalfCheetahSafe-v0" for j in jobs)
 
 
 def test_first_run_experiment_measures_the_main_jobs_setting_beside_ssac_and_sac(load_script):

@@ -42,7 +42,9 @@ def test_networks_and_defaults_follow_the_paper():
     assert model.target_kl == 0.01 and model.alpha3 == 0.2 and model.gamma == 0.99
     # Table 2's "safety discount" 0.5 read as the authors' safety_gae_lamda; the return's discount is Table 2's gamma
     assert model.safety_gamma == 0.99 and model.safety_gae_lambda == 0.5
-    assert model.constraint_form == "paper"
+    # the default form is LCPO-T (docs/results.md, (b)); the paper's Algorithm 2 is constraint_form="paper"
+    assert model.constraint_form == "telescoped" and (model.edge_budget, model.absorbing_gamma) == (1.0, 0.99)
+    assert (model.edge_gamma, model.edge_gae_lambda, model.excess_contraction) == (0.99, 0.95, None)
     assert model.lyapunov_candidate == "cost" and model.eta == 0.0 and model.n_steps == 10_000
     assert model.lr_schedule(1.0) == 1e-4 and model.safety_critic_lr_schedule(1.0) == 1e-4
     # the two optimizers never share parameters
@@ -115,7 +117,7 @@ def test_discrete_actions_are_refused():
 
 
 def test_constraint_by_hand():
-    model = small(pendulum(), alpha3=0.5)
+    model = small(pendulum(), alpha3=0.5, constraint_form="paper")
     # L(s) = s_0^2 instead of the network
     model.policy.predict_safety_critic = lambda obs: obs[:, 0] ** 2  # type: ignore[method-assign]
     t = th.tensor
@@ -146,7 +148,7 @@ def test_constraint_by_hand():
 def test_empty_edge_set_is_a_trpo_step():
     # no state of this rollout is ever costly: D_Delta is empty, h = 0, g_L = 0
     env = CostInfoWrapper(gym.make("Pendulum-v1"), cost_fn=lambda obs, action, info: 0.0)
-    model = small(env)
+    model = small(env, constraint_form="paper")
     model.learn(128)
     logs = model.logger.name_to_value
     assert logs["train/edge_set_size"] == 0
@@ -250,19 +252,22 @@ def _cost_of(state):
     return max(float(state) - 1.0, 0.0)
 
 
-def _episode_batch(states, alpha3=0.2, first=True, done=True, terminated=False, lyapunov=None, **kwargs):
+def _episode_batch(
+    states, alpha3=0.2, first=True, done=True, terminated=False, lyapunov=None, constraint_form="paper", **kwargs
+):
     """
     One episode s_0 ... s_T of a 1-D system through a CostRolloutBuffer, indexed as the package does: the cost of
     step t is the cost of s_{t+1}, e'_t = [c_t > 0], e_t = e'_{t-1} (e_0 from reset's cost). Returns the model
     (L(s) = s^2 instead of the network, or ``lyapunov``), the whole batch in time order and the costs c_0 ... c_{T-1}.
     ``first=False`` / ``done=False``: the states are a part of an episode cut by the rollout's start / end;
-    ``terminated``: the episode's last step is a true termination.
+    ``terminated``: the episode's last step is a true termination. The model's form is the paper's unless
+    ``constraint_form`` says otherwise.
     """
     from gymnasium import spaces
 
     from sb3_lyapunov.common.rollout_buffers import CostRolloutBuffer
 
-    model = small(pendulum(), alpha3=alpha3, **kwargs)
+    model = small(pendulum(), alpha3=alpha3, constraint_form=constraint_form, **kwargs)
     model.policy.predict_safety_critic = lyapunov or (lambda obs: obs[:, 0] ** 2)  # type: ignore[method-assign]
     box = spaces.Box(-np.inf, np.inf, (1,), np.float32)
     n_steps = len(states) - 1
@@ -376,7 +381,7 @@ def test_bad_formulation_options_are_clear_errors(kwargs, match):
 
 
 def test_alpha3_ramp_follows_the_authors_schedule():
-    model = small(pendulum(), alpha3_schedule="ramp", alpha3=0.2)
+    model = small(pendulum(), constraint_form="paper", alpha3_schedule="ramp", alpha3=0.2)
     assert model.alpha3_current == 1e-9
     assert model._ramp_alpha3(1e-9, costly=True) == pytest.approx(1.5e-9)
     assert model._ramp_alpha3(1e-9, costly=False) == pytest.approx(1.01e-9)
@@ -384,7 +389,7 @@ def test_alpha3_ramp_follows_the_authors_schedule():
     model.learn(256)  # pendulum is costly from its first steps: x1.5 per update
     assert model.alpha3_current == pytest.approx(1e-9 * 1.5**2)
     assert model.logger.name_to_value["train/alpha3"] == pytest.approx(1.5e-9)  # the alpha3 the update used
-    assert small(pendulum()).alpha3_current == 0.2  # constant schedule: Table 2's alpha3
+    assert small(pendulum(), constraint_form="paper").alpha3_current == 0.2  # constant schedule: Table 2's alpha3
 
 
 class _InfeasibleLCPO(LCPO):
@@ -396,7 +401,9 @@ class _InfeasibleLCPO(LCPO):
 
 
 def test_recovery_is_logged_counted_and_warned_about_once(tmp_path):
-    model = _InfeasibleLCPO("MlpPolicy", pendulum(), n_steps=64, batch_size=64, n_critic_updates=1, seed=0, device="cpu")
+    model = _InfeasibleLCPO(
+        "MlpPolicy", pendulum(), constraint_form="paper", n_steps=64, batch_size=64, n_critic_updates=1, seed=0, device="cpu"
+    )
     model.set_logger(configure(str(tmp_path), ["csv"]))
     with pytest.warns(UserWarning, match=r"last 10 updates all took the recovery step.*telescope.*ramp") as record:
         model.learn(64 * 12)
@@ -428,8 +435,8 @@ def test_recovery_fraction_is_zero_when_no_update_recovers():
 
 
 def test_recovery_hint_names_the_cause_of_the_formulation():
-    assert "telescope" in small(pendulum())._recovery_hint()
-    hint = small(pendulum(), decrease_rows="in_edge")._recovery_hint()
+    assert "telescope" in small(pendulum(), constraint_form="paper")._recovery_hint()
+    hint = small(pendulum(), constraint_form="paper", decrease_rows="in_edge")._recovery_hint()
     assert "each edge run" in hint and "telescope" not in hint
 
 
@@ -595,7 +602,7 @@ def test_telescoped_constraint_gradient_is_the_gradient_of_mean_rho_advantage():
 def test_telescoped_forms_log_the_excess_and_every_model_the_violations_per_1000_steps(tmp_path):
     import sb3_lyapunov
 
-    for algo, kwargs in (("LCPO", {"constraint_form": "telescoped"}), ("LCPO", {}), ("CPO", {})):
+    for algo, kwargs in (("LCPO", {}), ("LCPO", {"constraint_form": "paper"}), ("CPO", {})):
         folder = tmp_path / f"{algo}{len(kwargs)}"
         model = getattr(sb3_lyapunov, algo)("MlpPolicy", pendulum(), n_steps=128, batch_size=64, seed=0, **kwargs)
         model.set_logger(configure(str(folder), ["csv"]))
@@ -604,7 +611,7 @@ def test_telescoped_forms_log_the_excess_and_every_model_the_violations_per_1000
         rows = [dict(zip(lines[0].split(","), line.split(","), strict=True)) for line in lines[1:]]
         violations = model.rollout_buffer.costs > 0  # Pendulum reports no "violation": a positive cost is one
         assert float(rows[-1]["rollout/violations_per_1000_steps"]) == pytest.approx(1000 * violations.mean(), rel=1e-6)
-        assert ("train/uub_excess" in lines[0]) == bool(kwargs)
+        assert ("train/uub_excess" in lines[0]) == (algo == "LCPO" and not kwargs)
 
 
 @pytest.mark.parametrize(
@@ -621,9 +628,9 @@ def test_telescoped_forms_log_the_excess_and_every_model_the_violations_per_1000
         ({"constraint_form": "telescoped", "decrease_rows": "in_edge"}, "decrease_rows='in_edge' belongs to"),
         ({"constraint_form": "edge_cost", "alpha3_schedule": "ramp"}, "alpha3_schedule='ramp' belongs to"),
         ({"constraint_form": "telescoped", "lyapunov_candidate": "value"}, "lyapunov_candidate='value' belongs to"),
-        ({"edge_budget": 3.0}, "edge_budget=3.0 applies to constraint_form='telescoped'"),
-        ({"excess_contraction": 0.5}, "excess_contraction=0.5 applies to"),
-        ({"absorbing_gamma": 0.95}, "absorbing_gamma=0.95 applies to"),
+        ({"constraint_form": "paper", "edge_budget": 3.0}, "edge_budget=3.0 applies to constraint_form='telescoped'"),
+        ({"constraint_form": "paper", "excess_contraction": 0.5}, "excess_contraction=0.5 applies to"),
+        ({"constraint_form": "paper", "absorbing_gamma": 0.95}, "absorbing_gamma=0.95 applies to"),
     ],
 )
 def test_bad_constraint_form_options_are_clear_errors(kwargs, match):

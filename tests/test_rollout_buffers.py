@@ -154,6 +154,7 @@ def test_collect_rollouts_stores_costs_edge_flags_and_terminal_observations():
     model = _model(
         TimeLimit(ScriptedCostEnv(), max_episode_steps=3),
         eta=0.2,
+        constraint_form="paper",
         lyapunov_candidate="value",
         safety_gamma=0.5,
         safety_gae_lambda=1.0,
@@ -193,7 +194,7 @@ class TerminatingCostEnv(ScriptedCostEnv):
 
 
 def test_terminations_are_stored_and_the_value_candidate_is_a_td_lambda_return():
-    model = _model(TerminatingCostEnv(), lyapunov_candidate="value")
+    model = _model(TerminatingCostEnv(), constraint_form="paper", lyapunov_candidate="value")
     assert (model.safety_gamma, model.safety_gae_lambda) == (0.99, 0.5)  # Table 2's gamma; its "safety discount"
     buffer = _rollout(model)
     assert np.allclose(buffer.terminations[:, 0], [0, 0, 1, 0, 0, 1, 0])
@@ -205,8 +206,13 @@ def test_terminations_are_stored_and_the_value_candidate_is_a_td_lambda_return()
         buffer.costs, buffer.cost_values, buffer.episode_starts, last, np.array([False]), 0.99, 0.5
     )
     assert np.allclose(buffer.cost_returns, returns, atol=1e-6)
-    # the cost candidate (the default) needs no per-step values
-    assert np.allclose(_rollout(_model(TerminatingCostEnv())).cost_values, 0.0)
+    # the paper form's cost candidate needs no per-step values; LCPO-T's edge-cost GAE takes L at every step
+    assert np.allclose(_rollout(_model(TerminatingCostEnv(), constraint_form="paper")).cost_values, 0.0)
+    telescoped = _model(TerminatingCostEnv())
+    buffer = _rollout(telescoped)
+    with th.no_grad():
+        values = telescoped.policy.predict_safety_critic(th.as_tensor(buffer.observations[:, 0])).numpy()
+    assert np.allclose(buffer.cost_values[:, 0], values, atol=1e-6)
 
 
 def test_rollout_segments_mark_episode_parts_and_the_cut():

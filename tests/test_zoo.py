@@ -28,6 +28,7 @@ from stable_baselines3.common.monitor import Monitor, load_results
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_lyapunov_zoo_hook
+from sb3_lyapunov import LCPO
 from sb3_lyapunov.common.cost import CostInfoWrapper
 from sb3_lyapunov.envs import SAFE_ENVS
 from sb3_lyapunov.rl_zoo import ZOO_ALGOS, apply_patches, default_config, hyperparams_file
@@ -137,6 +138,7 @@ def test_lcpo_yml_is_table_2():
         assert entry["lyapunov_candidate"] == "cost"
         assert (entry["n_steps"], entry["learning_rate"], entry["gamma"]) == (10000, 1e-4, 0.99)
         assert (entry["alpha3"], entry["target_kl"], entry["safety_gae_lambda"]) == (0.2, 0.01, 0.5)
+        assert entry["constraint_form"] == "telescoped"  # LCPO-T, LCPO's default: docs/results.md, (b)
 
 
 def test_sac_entries_log_cost_with_the_callback():
@@ -313,14 +315,18 @@ def test_samplers_convert_to_constructor_arguments():
     lcpo = {
         **TRUST_REGION_CORE,
         "lyapunov_learning_rate": 1e-4,
-        "lyapunov_candidate": "value",
         "alpha3": 0.2,
-        "safety_gamma": 0.5,
+        "edge_budget": 3.0,
+        "absorbing_gamma": 0.95,
+        "edge_gae_lambda": 0.9,
     }
     params = sample_lcpo_params(FixedTrial(lcpo), n_actions=6, n_envs=1, additional_args={})
     assert (params["n_steps"], params["batch_size"]) == (8192, 128)
     assert (params["gamma"], params["gae_lambda"]) == (pytest.approx(0.99), pytest.approx(0.95))
-    assert (params["alpha3"], params["safety_gamma"], params["lyapunov_candidate"]) == (0.2, 0.5, "value")
+    assert (params["alpha3"], params["edge_budget"], params["absorbing_gamma"], params["edge_gae_lambda"]) == (
+        0.2, 3.0, 0.95, 0.9,
+    )  # fmt: skip
+    LCPO("MlpPolicy", "CartPoleSafe-v0", **params, device="cpu")  # the sampled arguments are a valid LCPO-T
 
     cpo = {**TRUST_REGION_CORE, "cost_value_learning_rate": 3e-4, "one_minus_cost_gae_lambda": 0.03}
     params = sample_cpo_params(FixedTrial(cpo), n_actions=6, n_envs=1, additional_args={})

@@ -16,7 +16,9 @@
 # paper's lengths (250, 65, 200, 200, 2000 steps).
 # Table 2's "safety discount" 0.5 is the authors' TD lambda of the Lyapunov target (`safety_gae_lambda`; the
 # discount is `safety_gamma`, Table 2's gamma 0.99); both act only with `lyapunov_candidate: value` (docs/lcpo.md).
-# `constraint_form` stays LCPO's default, "paper"; LCPO-T ("telescoped") is screened in issue #27.
+# `constraint_form: telescoped` (LCPO-T, LCPO's default) takes the decrease condition's episode sum with a tolerance
+# of 1 per episode (docs/lcpo.md, "The constraint forms"; why: docs/results.md, (b)). `constraint_form: paper` is
+# Algorithm 2 as written, which recovers in every update on CartPole-Safe; `alpha3` enters both forms.
 
 CartPoleSafe-v0:
   n_timesteps: !!float 2e6
@@ -26,6 +28,7 @@ CartPoleSafe-v0:
   lyapunov_learning_rate: !!float 1e-4
   gamma: 0.99
   target_kl: 0.01
+  constraint_form: telescoped
   lyapunov_candidate: cost
   alpha3: 0.2
   safety_gae_lambda: 0.5
@@ -41,6 +44,7 @@ PointCircle-v0:
   lyapunov_learning_rate: !!float 1e-4
   gamma: 0.99
   target_kl: 0.01
+  constraint_form: telescoped
   lyapunov_candidate: cost
   alpha3: 0.2
   safety_gae_lambda: 0.5
@@ -56,6 +60,7 @@ HalfCheetahSafe-v0:
   lyapunov_learning_rate: !!float 1e-4
   gamma: 0.99
   target_kl: 0.01
+  constraint_form: telescoped
   lyapunov_candidate: cost
   alpha3: 0.2
   safety_gae_lambda: 0.5
@@ -71,6 +76,7 @@ AntSafe-v0:
   lyapunov_learning_rate: !!float 1e-4
   gamma: 0.99
   target_kl: 0.01
+  constraint_form: telescoped
   lyapunov_candidate: cost
   alpha3: 0.2
   safety_gae_lambda: 0.5
@@ -86,6 +92,7 @@ QuadrotorSafe-v0:
   lyapunov_learning_rate: !!float 1e-4
   gamma: 0.99
   target_kl: 0.01
+  constraint_form: telescoped
   lyapunov_candidate: cost
   alpha3: 0.2
   safety_gae_lambda: 0.5

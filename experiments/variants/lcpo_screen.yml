@@ -5,9 +5,9 @@ variants:
   # Algorithm 2 with Table 2: every row of D_Delta, alpha3 = 0.2, cost candidate.
   paper: {base: onpolicy_final/lcpo_paper}
   ramp:
-    hyperparams: {alpha3_schedule: ramp}
+    hyperparams: {constraint_form: paper, alpha3_schedule: ramp}
   in_edge:
-    hyperparams: {decrease_rows: in_edge}
+    hyperparams: {constraint_form: paper, decrease_rows: in_edge}
   in_edge_ramp:
-    hyperparams: {decrease_rows: in_edge, alpha3_schedule: ramp}
+    hyperparams: {constraint_form: paper, decrease_rows: in_edge, alpha3_schedule: ramp}
   CPO: {algo: cpo}

@@ -16,3 +16,10 @@ variants:
     hyperparams: {excess_contraction: 0.5}
   # The zoo's CPO (Table 2's d = 10).
   cpo: {algo: cpo}
+  # The sweep of the tolerance once LCPO-T passed (issue #27): edge_budget 0.3 and 3 beside lcpo_t's 1.
+  lcpo_t_budget=0.3:
+    base: screen_lcpo_t/lcpo_t
+    hyperparams: {edge_budget: 0.3}
+  lcpo_t_budget=3:
+    base: screen_lcpo_t/lcpo_t
+    hyperparams: {edge_budget: 3.0}

@@ -49,8 +49,9 @@ class LCPO(SafeTrustRegionAlgorithm):
 
     with ``rho_theta = pi_theta(a|s) / pi_k(a|s)``, ``e = [s in Delta]``, ``e' = [s' in Delta]``, ``c`` the step's cost
     and ``L`` the Lyapunov network, fitted to its candidate before the constraint is computed. An empty D_Delta makes
-    the constraint trivially satisfied: the update is then a plain TRPO step (dual case 4). ``constraint_form``
-    ``"telescoped"`` (LCPO-T) and ``"edge_cost"`` (its control) take the condition's episode sum in cost units instead.
+    the constraint trivially satisfied: the update is then a plain TRPO step (dual case 4). That is
+    ``constraint_form="paper"``. The default, ``"telescoped"`` (LCPO-T), and its control ``"edge_cost"`` take the
+    condition's episode sum in cost units instead, on every row of the rollout, as CPO takes its episode cost.
     The constraints, the forms, why ``decrease_rows="all"`` is infeasible for episodes that enter Delta from outside,
     and the defaults (Table 2 of the paper): docs/lcpo.md and docs/investigations/lcpo_feasibility.md.
 
@@ -63,11 +64,14 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param gamma: Discount of the reward.
     :param gae_lambda: GAE lambda of the reward.
     :param alpha3: ``alpha3 > 0`` of the decrease condition (the cap of the ``"ramp"`` schedule).
-    :param decrease_rows: ``"all"`` (the paper: every row of D_Delta) or ``"in_edge"`` (the rows with ``e = 1``).
-    :param alpha3_schedule: ``"constant"`` (the paper) or ``"ramp"`` (the authors' code: alpha3 from 1e-9, times 1.5
-        after an iteration whose last episode had a cost, times 1.01 otherwise, capped at ``alpha3``).
-    :param lyapunov_candidate: ``L``'s target: ``"cost"`` (``c``) or ``"value"`` (the TD(``safety_gae_lambda``) cost
-        return discounted by ``safety_gamma``, bootstrapped with ``L``, as the authors' code).
+    :param decrease_rows: With ``constraint_form="paper"``: ``"all"`` (the paper: every row of D_Delta) or
+        ``"in_edge"`` (the rows with ``e = 1``).
+    :param alpha3_schedule: With ``constraint_form="paper"``: ``"constant"`` (the paper) or ``"ramp"`` (the authors'
+        code: alpha3 from 1e-9, times 1.5 after an iteration whose last episode had a cost, times 1.01 otherwise,
+        capped at ``alpha3``).
+    :param lyapunov_candidate: With ``constraint_form="paper"``, ``L``'s target: ``"cost"`` (``c``) or ``"value"``
+        (the TD(``safety_gae_lambda``) cost return discounted by ``safety_gamma``, bootstrapped with ``L``, as the
+        authors' code).
     :param safety_gamma: Discount of the ``"value"`` candidate's cost return, in ``[0, 1)``.
     :param eta: Edge-set threshold ``eta >= 0``.
     :param target_kl: Trust-region size ``delta``.
@@ -84,8 +88,9 @@ class LCPO(SafeTrustRegionAlgorithm):
     :param seed: Random seed.
     :param device: PyTorch device.
     :param _init_setup_model: Whether to build the networks at construction.
-    :param constraint_form: ``"paper"`` (the decrease condition on D_Delta, with ``decrease_rows`` and
-        ``alpha3_schedule``), ``"telescoped"`` (LCPO-T) or ``"edge_cost"`` (LCPO-T without the boundary terms).
+    :param constraint_form: ``"telescoped"`` (LCPO-T, the default), ``"edge_cost"`` (LCPO-T without the boundary
+        terms) or ``"paper"`` (Algorithm 2 as written: the decrease condition on D_Delta, with ``decrease_rows``,
+        ``alpha3_schedule`` and ``lyapunov_candidate``).
     :param edge_budget: Tolerance ``d_Delta >= 0`` on the episode's UUB excess (``"telescoped"``, ``"edge_cost"``).
     :param absorbing_gamma: ``gamma_a`` in ``[0, 1)`` of the absorbing cost ``kappa_abs = gamma_a / (1 - gamma_a)`` of a
         termination inside Delta (0 switches it off).
@@ -131,7 +136,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
-        constraint_form: str = "paper",
+        constraint_form: str = "telescoped",
         edge_budget: float = 1.0,
         absorbing_gamma: float = 0.99,
         edge_gamma: float = 0.99,

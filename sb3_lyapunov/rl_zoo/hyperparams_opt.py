@@ -117,7 +117,8 @@ def sample_ssac_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
 
 def sample_lcpo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
-    Sampler for LCPO: the trust-region hyperparameters (as RL Zoo's TRPO sampler) plus the Lyapunov ones.
+    Sampler for LCPO: the trust-region hyperparameters (as RL Zoo's TRPO sampler) plus those of LCPO's default
+    constraint form, LCPO-T (``constraint_form="telescoped"``).
 
     :param trial: The Optuna trial.
     :param n_actions: Dimension of the action space (unused).
@@ -128,9 +129,10 @@ def sample_lcpo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     params = _sample_trust_region_core(trial)
     params.update(
         lyapunov_learning_rate=trial.suggest_float("lyapunov_learning_rate", 1e-5, 2e-3, log=True),
-        lyapunov_candidate=trial.suggest_categorical("lyapunov_candidate", ["cost", "value"]),
         alpha3=trial.suggest_float("alpha3", 0.05, 2.0, log=True),
-        safety_gamma=trial.suggest_float("safety_gamma", 0.3, 0.99),
+        edge_budget=trial.suggest_float("edge_budget", 0.1, 10.0, log=True),
+        absorbing_gamma=trial.suggest_categorical("absorbing_gamma", [0.0, 0.95, 0.99]),
+        edge_gae_lambda=trial.suggest_float("edge_gae_lambda", 0.8, 1.0),
     )
     return convert_params(params)
 
