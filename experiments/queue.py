@@ -302,6 +302,17 @@ def worker(
         print(f"[{time.strftime('%H:%M:%S')} +{time.time() - start:.0f} s] {status}", flush=True)
 
 
+def _worker_process(*args: Any, **kwargs: Any) -> None:
+    """:func:`worker` in a process of its own that dies with its driver: a killed runner leaves no worker behind."""
+    from experiments.run import die_with_parent
+
+    die_with_parent()
+    driver = multiprocessing.parent_process()
+    if driver is not None and not driver.is_alive():  # the driver died before the line above took effect
+        return
+    worker(*args, **kwargs)
+
+
 def run_workers(n_workers: int, url: str, study_name: str, runs: str, **kwargs: Any) -> list[int | None]:
     """
     Run ``n_workers`` :func:`worker` processes and wait for them.
@@ -314,7 +325,9 @@ def run_workers(n_workers: int, url: str, study_name: str, runs: str, **kwargs: 
     :return: The workers' exit codes.
     """
     context = multiprocessing.get_context("spawn")  # no SQLAlchemy engine or thread crosses a fork
-    processes = [context.Process(target=worker, args=(url, study_name, runs), kwargs=kwargs) for _ in range(n_workers)]
+    processes = [
+        context.Process(target=_worker_process, args=(url, study_name, runs), kwargs=kwargs) for _ in range(n_workers)
+    ]
     for process in processes:
         process.start()
     for process in processes:

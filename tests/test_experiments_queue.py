@@ -171,6 +171,40 @@ def pid_is_gone(pid: int, wait: float = 10.0) -> bool:
     return False
 
 
+def slow_fake_job(job, runs, settings, checkpoint_every, results_csv=None, reuse_from=None, archive=None) -> str:
+    """A job that logs who runs it (``<runs>/ran.txt``) and then takes a minute."""
+    with open(pathlib.Path(runs, "ran.txt"), "a") as file:
+        file.write(f"{job.experiment}/{job.name} {os.getpid()}\n")
+    time.sleep(60.0)
+    return f"{job.experiment}/{job.name}: faked slowly"
+
+
+#: A runner (``experiments.run`` in short): one worker on the study of ``runs``, running :func:`slow_fake_job`.
+DRIVER = """
+import sys
+sys.path.insert(0, {tests!r})
+from experiments import queue
+from test_experiments_queue import slow_fake_job
+queue.run_workers(1, {url!r}, "grid", {runs!r}, run=slow_fake_job, heartbeat_interval=1)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_runner_leaves_no_worker_behind(tmp_path):
+    url, study = study_of(tmp_path)
+    queue.enqueue(study, jobs(1), SETTINGS)
+    script = DRIVER.format(tests=os.path.dirname(__file__), url=url, runs=str(tmp_path))
+    driver = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path, env=child_env())
+    deadline = time.time() + 120
+    while not ran(tmp_path) and time.time() < deadline:
+        time.sleep(0.2)
+    assert ran(tmp_path), "the worker started the job"
+    worker_pid = int(ran(tmp_path)[0][1])
+    driver.kill()
+    driver.wait(timeout=10)
+    assert pid_is_gone(worker_pid), "the worker dies with the runner that started it"
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 def test_a_killed_workers_job_is_resumed_by_the_next_worker_to_the_same_parameters(tmp_path):
     import torch as th
