@@ -1,5 +1,7 @@
 """LCPO: networks, defaults, validation, the constraint by hand, update signs, feasibility, the alpha3 ramp, recovery."""
 
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -285,7 +287,7 @@ def _episode_batch(
         )  # fmt: skip
         in_edge = next_in_edge
     buffer.compute_returns_and_advantage(last_values=th.zeros(1), dones=np.array([done]))
-    buffer.compute_cost_returns_and_advantage(np.zeros(1), np.array([done]), model._cost_signal(buffer))
+    buffer.compute_cost_returns_and_advantage(np.zeros(1), np.array([done]), model._cost_signal(buffer, np.array([done])))
     next(buffer.get())  # flattens the buffer (in random order); its arrays are then in time order (one environment)
     samples = buffer._get_samples(np.arange(n_steps))
     return model, samples, np.array(costs)
@@ -501,6 +503,41 @@ def test_a_termination_in_delta_receives_the_absorbing_cost():
     # a termination outside Delta costs nothing more
     outside, _, _, _ = _uub([0.5, 1.5, 0.7], terminated=True)
     assert np.allclose(outside, _uub([0.5, 1.5, 0.7])[0])
+
+
+def _signal(model, states, done=True, terminated=False):
+    """The cost signal of :meth:`LCPO._cost_signal` for one episode (or part of one) of the 1-D test system."""
+    costs = np.array([_cost_of(s) for s in states[1:]], np.float32)[:, None]
+    next_in_edge = (costs > 0).astype(np.float32)
+    in_edge = np.concatenate([[[float(_cost_of(states[0]) > 0)]], next_in_edge[:-1]]).astype(np.float32)
+    buffer = SimpleNamespace(
+        costs=costs, in_edge=in_edge, next_in_edge=next_in_edge,
+        terminations=np.eye(len(costs), dtype=np.float32)[-1:].T * float(terminated),
+        episode_starts=np.eye(len(costs), dtype=np.float32)[:1].T,
+    )  # fmt: skip
+    return model._cost_signal(buffer, np.array([done]))[:, 0]
+
+
+def test_end_term_credit_charges_the_end_term_where_the_episode_ends():
+    states = [0.5, 1.5, 2.0, 1.8]  # enters Delta and is truncated there: c(s_T) = 0.8
+    plain = small(pendulum(), alpha3=0.2)
+    credited = small(pendulum(), alpha3=0.2, end_term_credit=True)
+    without, with_end = _signal(plain, states), _signal(credited, states)
+    assert with_end[-1] - without[-1] == pytest.approx(0.8 / 0.2)  # (1/alpha3) c(s_T) e'_T on the last step
+    assert np.allclose(with_end[:-1], without[:-1])
+    # a rollout's cut is not an episode's end: the next rollout's start term cancels it, the bootstrap covers the rest
+    assert np.allclose(_signal(credited, states, done=False), without)
+    # the signal's episode sum is sum_t u_t without the start term, which the reset fixes (it has no gradient)
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        states = list(rng.uniform(0.0, 2.5, size=rng.integers(3, 12)))
+        u, _, _, _ = _uub(states)
+        start = _cost_of(states[0]) / 0.2
+        assert _signal(credited, states).sum() == pytest.approx(u.sum() + start, abs=1e-4)
+    # the option belongs to LCPO-T: the control has no end term, the paper's form no such signal
+    for form in ("edge_cost", "paper"):
+        with pytest.raises(ValueError, match="end_term_credit=True applies to constraint_form='telescoped'"):
+            small(pendulum(), constraint_form=form, end_term_credit=True)
 
 
 def test_the_control_has_no_boundary_terms():

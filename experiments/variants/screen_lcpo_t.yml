@@ -23,3 +23,7 @@ variants:
   lcpo_t_budget=3:
     base: screen_lcpo_t/lcpo_t
     hyperparams: {edge_budget: 3.0}
+  # LCPO-T with its end term charged in the edge cost's GAE too (end_term_credit), the fix Point-Circle's mechanism suggests.
+  lcpo_t_end_credit:
+    base: screen_lcpo_t/lcpo_t
+    hyperparams: {end_term_credit: true}

@@ -385,7 +385,8 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
             values = self.policy.predict_values(last_tensor)  # type: ignore[arg-type]
             last_cost_values = self.policy.predict_safety_critic(last_tensor)  # type: ignore[arg-type]
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
-        rollout_buffer.compute_cost_returns_and_advantage(last_cost_values, dones, self._cost_signal(rollout_buffer))
+        signal = self._cost_signal(rollout_buffer, dones)
+        rollout_buffer.compute_cost_returns_and_advantage(last_cost_values, dones, signal)
         # violating steps per 1000 training steps of this rollout (beside SB3's rollout/ keys)
         self.logger.record("rollout/violations_per_1000_steps", 1000.0 * n_violations / max(n_steps * env.num_envs, 1))
         callback.update_locals(locals())
@@ -396,11 +397,12 @@ class SafeTrustRegionAlgorithm(CostLoggingMixin, OnPolicyAlgorithm):
         """:return: Whether the safety critic's value at every step of the rollout is needed (the cost GAE's baseline)."""
         return self._cost_values_per_step
 
-    def _cost_signal(self, rollout_buffer: CostRolloutBuffer) -> np.ndarray | None:
+    def _cost_signal(self, rollout_buffer: CostRolloutBuffer, dones: np.ndarray) -> np.ndarray | None:
         """
         The per-step cost whose GAE and returns the buffer computes (called once the rollout is collected).
 
         :param rollout_buffer: The filled buffer (arrays of shape ``(n_steps, n_envs)``).
+        :param dones: Whether the rollout's last step ended its episode, shape ``(n_envs,)``.
         :return: The signal, or ``None`` for the raw cost ``c_t`` (the default).
         """
         return None

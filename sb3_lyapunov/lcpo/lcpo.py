@@ -100,6 +100,9 @@ class LCPO(SafeTrustRegionAlgorithm):
         the constraint asks the new excess to be ``<= (1 - kappa) E`` (``h = kappa E``); with ``E <= 0``, ``<= 0``.
     :param safety_gae_lambda: TD lambda of the ``"value"`` candidate's cost return (Table 2's "safety discount" 0.5 as
         the authors' ``safety_gae_lamda``; ``safety_gamma=0.5, safety_gae_lambda=1`` reads it as a discount instead).
+    :param end_term_credit: ``"telescoped"`` only: also charge each episode's end term ``(1/alpha3) c_T e'_T`` in the
+        edge cost's GAE, at the episode's last step (not at a rollout's cut), so that the constraint's gradient ``b``
+        includes the end term that ``h`` holds.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": LCPOPolicy}
@@ -143,6 +146,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         edge_gae_lambda: float = 0.95,
         excess_contraction: float | None = None,
         safety_gae_lambda: float = 0.5,
+        end_term_credit: bool = False,
     ) -> None:
         name = type(self).__name__
         self.constraint_form = check_choice(name, "constraint_form", constraint_form, CONSTRAINT_FORMS)
@@ -150,6 +154,7 @@ class LCPO(SafeTrustRegionAlgorithm):
         self.absorbing_gamma = check_unit_interval(name, "absorbing_gamma", absorbing_gamma, open_high=True)
         self.edge_gamma = check_unit_interval(name, "edge_gamma", edge_gamma)
         self.edge_gae_lambda = check_unit_interval(name, "edge_gae_lambda", edge_gae_lambda)
+        self.end_term_credit = bool(end_term_credit)
         self.excess_contraction = (
             None
             if excess_contraction is None
@@ -208,7 +213,13 @@ class LCPO(SafeTrustRegionAlgorithm):
             "edge_gamma": 0.99,
             "edge_gae_lambda": 0.95,
             "excess_contraction": None,
+            "end_term_credit": False,
         }
+        if self.end_term_credit and self.constraint_form != "telescoped":
+            raise ValueError(
+                f"{name}: end_term_credit=True applies to constraint_form='telescoped'; constraint_form="
+                f"{self.constraint_form!r} has no end term"
+            )
         if self.constraint_form == "paper":
             for option, default in telescoped.items():
                 if getattr(self, option) != default:
@@ -247,13 +258,17 @@ class LCPO(SafeTrustRegionAlgorithm):
             return True
         return self.lyapunov_candidate == "value" and self.safety_gae_lambda < 1.0
 
-    def _cost_signal(self, rollout_buffer: CostRolloutBuffer) -> np.ndarray | None:
+    def _cost_signal(self, rollout_buffer: CostRolloutBuffer, dones: np.ndarray) -> np.ndarray | None:
         if self.constraint_form == "paper":
             return None
-        return edge_cost_signal(
+        signal = edge_cost_signal(
             rollout_buffer.costs, rollout_buffer.in_edge, rollout_buffer.next_in_edge, rollout_buffer.terminations,
             self.absorbing_coefficient,
         )  # fmt: skip
+        if self.end_term_credit:  # the end term (1/alpha3) c(s_T) e'_T of u, charged where the episode truly ends
+            ends = episode_ends(rollout_buffer.episode_starts, dones)
+            signal = signal + (rollout_buffer.costs * rollout_buffer.next_in_edge * ends / self.alpha3_current)
+        return signal.astype(np.float32)
 
     def uub_signal(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         """
@@ -416,6 +431,20 @@ class LCPO(SafeTrustRegionAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+
+def episode_ends(episode_starts: np.ndarray, last_dones: np.ndarray) -> np.ndarray:
+    """
+    The last step of each episode inside a rollout (terminated or truncated), without the rollout's cut.
+
+    :param episode_starts: SB3's ``episode_starts``, shape ``(n_steps, n_envs)``.
+    :param last_dones: Whether the rollout's last step ended its episode, shape ``(n_envs,)``.
+    :return: 1 on those rows, 0 elsewhere, shape of ``episode_starts``.
+    """
+    ends = np.zeros_like(episode_starts, dtype=np.float32)
+    ends[:-1] = episode_starts[1:]
+    ends[-1] = np.asarray(last_dones, dtype=np.float32).reshape(-1)
+    return ends
 
 
 def edge_cost_signal(
