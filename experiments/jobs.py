@@ -328,7 +328,8 @@ def on_policy_final(
 ) -> list[Job]:
     """
     The final LCPO vs CPO comparison (claim (b), ``variants/onpolicy_final.yml``): LCPO's default, LCPO-T (group
-    ``lcpo``), its control (``lcpo_control``) and CPO (``cpo``) on every seed; the paper's exact LCPO
+    ``lcpo``), its control (``lcpo_control``), LCPO-T with ``end_term_credit`` (``lcpo_end_credit``) and CPO (``cpo``)
+    on every seed; the paper's exact LCPO
     (``lcpo_paper``) and its ``in_edge`` + ramp formulation (``lcpo_in_edge``) on ``paper_seeds``.
 
     :param env_id: A task of ``FINAL_ON_POLICY_STEPS``.

@@ -345,7 +345,8 @@ def test_fixed_lambda_ssac_is_the_final_comparisons_ssac_with_its_multiplier_hel
 def test_final_on_policy_comparison_runs_lcpos_default_its_control_and_cpo_on_every_seed():
     jobs = run_py.build_jobs("onpolicy-halfcheetah-final", None, (0, 1), False)
     groups = {seed: {j.group for j in jobs if j.seed == seed} for seed in (0, 1)}
-    assert groups == {0: {"lcpo", "lcpo_control", "cpo", "lcpo_paper", "lcpo_in_edge"}, 1: {"lcpo", "lcpo_control", "cpo"}}
+    every_seed = {"lcpo", "lcpo_control", "cpo", "lcpo_end_credit"}
+    assert groups == {0: every_seed | {"lcpo_paper", "lcpo_in_edge"}, 1: every_seed}
     forms = {j.group: dict(j.hyperparams).get("constraint_form") for j in jobs if j.seed == 0}
     assert forms == {
         "lcpo": "'telescoped'",
@@ -353,6 +354,7 @@ def test_final_on_policy_comparison_runs_lcpos_default_its_control_and_cpo_on_ev
         "cpo": None,
         "lcpo_paper": "'paper'",
         "lcpo_in_edge": "'paper'",
+        "lcpo_end_credit": "'telescoped'",
     }
     # the group `lcpo` is LCPO's default form with its defaults spelled out, as the zoo file gives it
     default = LCPO("MlpPolicy", "HalfCheetahSafe-v0", device="cpu")

@@ -6,6 +6,8 @@ variants:
   # Its control: the same without the Lyapunov boundary terms (CPO on the edge cost with absorbing terminations).
   lcpo_control: {base: screen_lcpo_t/lcpo_t_control}
   cpo: {algo: cpo}
+  # LCPO-T with its end term charged in the advantage too (end_term_credit): the fix Point-Circle's mechanism suggests.
+  lcpo_end_credit: {base: screen_lcpo_t/lcpo_t_end_credit}
   # Kept for reference, on the paper seeds only (experiments/jobs.py, on_policy_final):
   # the paper's exact LCPO (Algorithm 2, Table 2): every row of D_Delta, constant alpha3 = 0.2, cost candidate;
   lcpo_paper:
