@@ -404,6 +404,17 @@ def markdown_runs(runs: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def certificate_blocks(frame: pd.DataFrame) -> dict[str, str]:
+    """
+    :param frame: The certificates table.
+    :return: The table markers' blocks: ``certificates`` (results.md) and ``certificates_short`` (the short runs of
+        experiments ``short_*``, on their own page), each where it has rows.
+    """
+    short = frame["experiment"].str.startswith("short_")
+    parts = {"certificates": frame[~short], "certificates_short": frame[short]}
+    return {name: markdown_certificates(part) for name, part in parts.items() if len(part)}
+
+
 def markdown_certificates(frame: pd.DataFrame) -> str:
     """
     :param frame: The certificates table.
@@ -752,7 +763,7 @@ def main() -> None:
         certificates.to_csv(os.path.join(out_results, "certificates.csv"), index=False, float_format=FLOAT_FORMAT)
     blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
     if len(certificates):
-        blocks["certificates"] = markdown_certificates(certificates)
+        blocks.update(certificate_blocks(certificates))
     if len(recovery):
         recovery.to_csv(os.path.join(out_results, "recovery_runs.csv"), index=False, float_format=FLOAT_FORMAT)
         blocks["recovery"] = markdown_recovery(recovery)

@@ -328,3 +328,18 @@ def test_violations_per_1000_steps_fall_back_to_the_total_over_the_budget_for_ol
         10.0,
     ]
     assert report.violations_per_1000_steps(runs[["steps"]]).isna().all()
+
+
+def test_certificates_of_the_short_runs_go_to_their_own_table():
+    row = {
+        "group": "lsac", "seed": 0, "starts": "task_starts", "verdict": "does not hold", "n_edge_states": 10,
+        "episodes_ending_in_edge": 0, "N": 5.0, "margin": 0.1, "margin_low": 0.05, "margin_high": 0.2,
+        "alpha1": 1.0, "alpha2": 2.0,
+    }  # fmt: skip
+    frame = pd.DataFrame(
+        [{**row, "experiment": "offpolicy_CartPoleSafe-v0"}, {**row, "experiment": "short_offpolicy_AntSafe-v0"}]
+    )
+    blocks = report.certificate_blocks(frame)
+    assert "offpolicy_CartPoleSafe-v0" in blocks["certificates"] and "short_" not in blocks["certificates"]
+    assert "short_offpolicy_AntSafe-v0" in blocks["certificates_short"] and "CartPole" not in blocks["certificates_short"]
+    assert set(report.certificate_blocks(frame.iloc[:1])) == {"certificates"}  # no short run: no block for its page
