@@ -261,14 +261,12 @@ class LCPO(SafeTrustRegionAlgorithm):
     def _cost_signal(self, rollout_buffer: CostRolloutBuffer, dones: np.ndarray) -> np.ndarray | None:
         if self.constraint_form == "paper":
             return None
-        signal = edge_cost_signal(
+        # with end_term_credit, the end term (1/alpha3) c(s_T) e'_T of u, charged where the episode truly ends
+        ends = episode_ends(rollout_buffer.episode_starts, dones) if self.end_term_credit else None
+        return edge_cost_signal(
             rollout_buffer.costs, rollout_buffer.in_edge, rollout_buffer.next_in_edge, rollout_buffer.terminations,
-            self.absorbing_coefficient,
+            self.absorbing_coefficient, ends, 1.0 / self.alpha3_current,
         )  # fmt: skip
-        if self.end_term_credit:  # the end term (1/alpha3) c(s_T) e'_T of u, charged where the episode truly ends
-            ends = episode_ends(rollout_buffer.episode_starts, dones)
-            signal = signal + (rollout_buffer.costs * rollout_buffer.next_in_edge * ends / self.alpha3_current)
-        return signal.astype(np.float32)
 
     def uub_signal(self, samples: CostRolloutBufferSamples) -> th.Tensor:
         """
@@ -448,16 +446,28 @@ def episode_ends(episode_starts: np.ndarray, last_dones: np.ndarray) -> np.ndarr
 
 
 def edge_cost_signal(
-    costs: np.ndarray, in_edge: np.ndarray, next_in_edge: np.ndarray, terminations: np.ndarray, absorbing: float
+    costs: np.ndarray,
+    in_edge: np.ndarray,
+    next_in_edge: np.ndarray,
+    terminations: np.ndarray,
+    absorbing: float,
+    episode_ends: np.ndarray | None = None,
+    end_weight: float = 0.0,
 ) -> np.ndarray:
     """
-    The per-step cost of the telescoped forms whose value the Lyapunov network learns: ``c_t e_t + kappa_abs c_t e'_t term_t``.
+    The per-step cost of the telescoped forms whose value the Lyapunov network learns: ``c_t e_t + kappa_abs c_t e'_t
+    term_t``, plus ``end_weight c_t e'_t`` on each episode's last step where ``episode_ends`` is given.
 
     :param costs: ``c_t``.
     :param in_edge: ``e_t``.
     :param next_in_edge: ``e'_t``.
     :param terminations: 1 where the step truly terminated its episode.
     :param absorbing: ``kappa_abs``.
+    :param episode_ends: 1 on each episode's last step (:func:`episode_ends`), or None for no end term.
+    :param end_weight: The end term's weight ``1 / alpha3``.
     :return: The signal, of the shape of ``costs``.
     """
-    return (costs * in_edge + absorbing * costs * next_in_edge * terminations).astype(np.float32)
+    signal = costs * in_edge + absorbing * costs * next_in_edge * terminations
+    if episode_ends is not None:
+        signal = signal + end_weight * costs * next_in_edge * episode_ends
+    return signal.astype(np.float32)
