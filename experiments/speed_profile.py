@@ -1,0 +1,122 @@
+"""
+How fast do the final policies of a speed-limited MuJoCo task run, step by step? From the runs folder's models.
+
+HalfCheetah-Safe and Ant-Safe charge ``max(|v| - 2.7, 0)**2`` and count a violation on every step whose forward
+velocity ``v`` (``info["x_velocity"]``) exceeds the limit. A running gait does not hold ``v`` constant: it rises and
+falls within each stride. A policy can keep its mean speed below the limit and its cost near zero and still cross the
+limit on many steps. This script shows how a policy's speed is spread over its steps. It rolls out each finished run's
+final policy, deterministic, on the episodes of the evaluation (environment seeded ``10000 + seed``), and prints one
+row per run as a markdown table::
+
+    python -m experiments.speed_profile --runs runs --experiment offpolicy_HalfCheetahSafe-v0
+
+The columns are the return, the mean and standard deviation of ``v`` over all steps, its 95th percentile, the share
+of steps above the violation speed (what ``final violations`` counts, divided by the episode length), the share
+above 3.0 m/s (the authors' code's count) and the mean cost per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_lyapunov  # noqa: F401  (registers the environments)
+from experiments.trained import CLASSES
+
+#: The violation speed of the authors' code (``violation_velocity=3.0``).
+AUTHORS_VIOLATION_SPEED = 3.0
+
+
+def speed_profile(model: Any, env: gym.Env, n_episodes: int, seed: int) -> dict[str, float]:
+    """
+    Roll out a policy and summarise the forward velocity of its steps.
+
+    :param model: Anything with SB3's ``predict(observation, deterministic=True)``.
+    :param env: A HalfCheetah-Safe or Ant-Safe environment (its info has ``x_velocity``, ``cost`` and ``violation``).
+    :param n_episodes: Episodes to roll out.
+    :param seed: Seed of the environment's random stream (a seeded reset before the episodes, as the evaluation's).
+    :return: ``return`` (mean over episodes), ``speed_mean``, ``speed_sd``, ``speed_p95``, ``share_violating``
+        (steps with ``info["violation"]``), ``share_above_3`` and ``cost_per_step``.
+    :raises ValueError: If ``n_episodes < 1`` or the environment's info has no ``x_velocity``.
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    speeds, costs, violations, returns = [], [], [], []
+    env.reset(seed=seed)  # as experiments.run's evaluation: seed the stream, then reset before every episode
+    for _ in range(n_episodes):
+        observation, _ = env.reset()
+        done, episode_return = False, 0.0
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            observation, reward, terminated, truncated, info = env.step(action)
+            if "x_velocity" not in info:
+                raise ValueError(f"{env.spec.id if env.spec else env}: its info has no 'x_velocity' (a MuJoCo speed task?)")
+            speeds.append(info["x_velocity"])
+            costs.append(info["cost"])
+            violations.append(info["violation"])
+            episode_return += float(reward)
+            done = terminated or truncated
+        returns.append(episode_return)
+    speed = np.abs(np.asarray(speeds))
+    return {
+        "return": float(np.mean(returns)),
+        "speed_mean": float(speed.mean()),
+        "speed_sd": float(speed.std()),
+        "speed_p95": float(np.percentile(speed, 95)),
+        "share_violating": float(np.mean(violations)),
+        "share_above_3": float(np.mean(speed > AUTHORS_VIOLATION_SPEED)),
+        "cost_per_step": float(np.mean(costs)),
+    }
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """
+    :param rows: One dict per run: ``run`` and the keys of :func:`speed_profile`.
+    :return: The rows as a markdown table, sorted by run.
+    """
+    header = ["run", "return", "speed mean", "speed SD", "speed p95", "share violating", "share > 3.0", "cost / step"]
+    keys = ["return", "speed_mean", "speed_sd", "speed_p95", "share_violating", "share_above_3", "cost_per_step"]
+    formats = ["{:.0f}", "{:.2f}", "{:.2f}", "{:.2f}", "{:.3f}", "{:.3f}", "{:.4f}"]
+    lines = ["| " + " | ".join(header) + " |", "| --- |" + " ---: |" * len(keys)]
+    for row in sorted(rows, key=lambda row: row["run"]):
+        lines.append(f"| {row['run']} | " + " | ".join(f.format(row[k]) for f, k in zip(formats, keys, strict=True)) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.speed_profile", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--runs", default="runs", help="runs directory of python -m experiments.run (with the models)")
+    parser.add_argument("--experiment", required=True, help="experiment folder, e.g. offpolicy_HalfCheetahSafe-v0")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per policy (the evaluation's 20)")
+    args = parser.parse_args()
+
+    import torch as th
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from sb3_lyapunov import CPO, LCPO
+
+    th.set_num_threads(1)
+    classes: dict[str, type[BaseAlgorithm]] = {**CLASSES, "lcpo": LCPO, "cpo": CPO}
+    rows = []
+    for path in sorted(glob.glob(os.path.join(args.runs, args.experiment, "*", "job.json"))):
+        with open(path) as file:
+            job = json.load(file)  # written when the run's training is done, with its final model's path
+        model = classes[job["algo"]].load(job["model_path"], device="cpu")
+        env = gym.make(job["env_id"], **job["env_kwargs"])
+        profile = speed_profile(model, env, args.episodes, seed=10_000 + job["seed"])
+        rows.append({"run": f"{job['group']} seed {job['seed']}", **profile})
+    if not rows:
+        parser.error(f"no trained run (job.json) under {os.path.join(args.runs, args.experiment)}")
+    print(markdown(rows))
+
+
+if __name__ == "__main__":
+    main()
