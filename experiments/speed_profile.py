@@ -10,9 +10,10 @@ row per run as a markdown table::
 
     python -m experiments.speed_profile --runs runs --experiment offpolicy_HalfCheetahSafe-v0
 
-The columns are the return, the mean and standard deviation of ``v`` over all steps, its 95th percentile, the share
-of steps above the violation speed (what ``final violations`` counts, divided by the episode length), the share
-above 3.0 m/s (the authors' code's count) and the mean cost per step.
+The columns are the return, the mean and standard deviation of ``v`` over all steps, its 99.5th percentile (the
+speed that one step in 200 exceeds: at most one violating step per 200-step episode puts it at the limit), the share
+of steps above the violation speed (what ``final violations`` counts, divided by the episode length), the share above
+3.0 m/s (the authors' code's count) and the mean cost per step.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def speed_profile(model: Any, env: gym.Env, n_episodes: int, seed: int) -> dict[
     :param env: A HalfCheetah-Safe or Ant-Safe environment (its info has ``x_velocity``, ``cost`` and ``violation``).
     :param n_episodes: Episodes to roll out.
     :param seed: Seed of the environment's random stream (a seeded reset before the episodes, as the evaluation's).
-    :return: ``return`` (mean over episodes), ``speed_mean``, ``speed_sd``, ``speed_p95``, ``share_violating``
+    :return: ``return`` (mean over episodes), ``speed_mean``, ``speed_sd``, ``speed_p995``, ``share_violating``
         (steps with ``info["violation"]``), ``share_above_3`` and ``cost_per_step``.
     :raises ValueError: If ``n_episodes < 1`` or the environment's info has no ``x_velocity``.
     """
@@ -68,7 +69,7 @@ def speed_profile(model: Any, env: gym.Env, n_episodes: int, seed: int) -> dict[
         "return": float(np.mean(returns)),
         "speed_mean": float(speed.mean()),
         "speed_sd": float(speed.std()),
-        "speed_p95": float(np.percentile(speed, 95)),
+        "speed_p995": float(np.percentile(speed, 99.5)),
         "share_violating": float(np.mean(violations)),
         "share_above_3": float(np.mean(speed > AUTHORS_VIOLATION_SPEED)),
         "cost_per_step": float(np.mean(costs)),
@@ -80,8 +81,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     :param rows: One dict per run: ``run`` and the keys of :func:`speed_profile`.
     :return: The rows as a markdown table, sorted by run.
     """
-    header = ["run", "return", "speed mean", "speed SD", "speed p95", "share violating", "share > 3.0", "cost / step"]
-    keys = ["return", "speed_mean", "speed_sd", "speed_p95", "share_violating", "share_above_3", "cost_per_step"]
+    header = ["run", "return", "speed mean", "speed SD", "speed p99.5", "share violating", "share > 3.0", "cost / step"]
+    keys = ["return", "speed_mean", "speed_sd", "speed_p995", "share_violating", "share_above_3", "cost_per_step"]
     formats = ["{:.0f}", "{:.2f}", "{:.2f}", "{:.2f}", "{:.3f}", "{:.3f}", "{:.4f}"]
     lines = ["| " + " | ".join(header) + " |", "| --- |" + " ---: |" * len(keys)]
     for row in sorted(rows, key=lambda row: row["run"]):

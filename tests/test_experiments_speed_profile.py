@@ -36,7 +36,7 @@ def test_profile_counts_the_evaluations_episodes_and_violations(cheetah):
     assert profile["share_violating"] * 100 == pytest.approx(safety.mean_violations)
     assert profile["cost_per_step"] * 100 == pytest.approx(safety.mean_cost)
     assert 0.0 < profile["share_violating"] < 1.0, "the chosen limit should be crossed on some steps only"
-    assert profile["speed_sd"] > 0.0 and profile["speed_p95"] >= profile["speed_mean"]
+    assert profile["speed_sd"] > 0.0 and profile["speed_p995"] >= profile["speed_mean"]
 
 
 def test_a_still_policy_never_runs_above_the_limit():
@@ -46,7 +46,7 @@ def test_a_still_policy_never_runs_above_the_limit():
 
     profile = speed_profile(Still(), gym.make("HalfCheetahSafe-v0", max_episode_steps=50), n_episodes=1, seed=0)
     assert profile["share_violating"] == profile["share_above_3"] == profile["cost_per_step"] == 0.0
-    assert profile["speed_p95"] < 0.5
+    assert profile["speed_p995"] < 0.5
 
 
 def test_bad_inputs_are_refused(cheetah):
@@ -57,7 +57,7 @@ def test_bad_inputs_are_refused(cheetah):
 
 
 def test_markdown_has_one_row_per_run_in_order():
-    row = {"return": 1.0, "speed_mean": 2.0, "speed_sd": 0.5, "speed_p95": 2.9, "share_violating": 0.3}
+    row = {"return": 1.0, "speed_mean": 2.0, "speed_sd": 0.5, "speed_p995": 2.9, "share_violating": 0.3}
     row.update(share_above_3=0.01, cost_per_step=0.001)
     table = markdown([{"run": "sac seed 0", **row}, {"run": "lsac seed 0", **row}]).splitlines()
     assert len(table) == 4 and table[2].startswith("| lsac seed 0 | 1 | 2.00 | 0.50 | 2.90 | 0.300 | 0.010 | 0.0010 |")
