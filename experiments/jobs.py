@@ -419,6 +419,26 @@ def fixed_lambda_ssac(env_id: str, steps: int | None = None, seeds: tuple[int, .
     ]
 
 
+def speed_margin_lsac(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+    """
+    Investigation (``investigate-speed-margin-<task>``): the variant ``lsac_speed_margin=0.4`` of
+    ``variants/investigations.yml`` (the final LSAC trained against a lower speed limit) trained and evaluated on the
+    task as the final comparison's LSAC (:func:`off_policy_final`), so its rows stand beside ``offpolicy_<env>``'s.
+
+    :param env_id: ``HalfCheetahSafe-v0`` or ``AntSafe-v0``.
+    :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
+    :param seeds: Seeds.
+    :return: The jobs.
+    """
+    label = "lsac_speed_margin=0.4"
+    variant = load_variants("investigations")[label]
+    return [
+        dataclasses.replace(job, experiment="investigate_speed_margin", group=label, train_env_kwargs=variant.train_env_kwargs)
+        for job in off_policy_final(env_id, steps, seeds)
+        if job.group == "lsac"
+    ]
+
+
 #: README's main job (``examples/train_lsac_cartpole.py``): its budget.
 FIRST_RUN_STEPS = 10_000
 #: Screening budgets (steps per run): the CPU-scale budgets of section (a).

@@ -76,6 +76,7 @@ from experiments.jobs import (
     on_policy_final,
     screen,
     screen_lcpo_t,
+    speed_margin_lsac,
 )
 from experiments.resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
 
@@ -113,6 +114,7 @@ EXPERIMENTS += ["offpolicy-ballrun-final", "offpolicy-carrun-final"]
 EXPERIMENTS += [f"screen-{kind}-{short}" for kind in ("lsac", "ssac", "schedule") for short in ("cartpole", "pointcircle")]
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
+EXPERIMENTS += ["investigate-speed-margin-halfcheetah", "investigate-speed-margin-ant"]
 EXPERIMENTS += ["first-run-cartpole"]
 EXPERIMENTS += ["screen-lcpo-t-cartpole", "screen-lcpo-t-pointcircle"]
 
@@ -158,6 +160,8 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
     if name.startswith("investigate-ssac-fixed-lambda-"):
         return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
+    if name.startswith("investigate-speed-margin-"):
+        return speed_margin_lsac(ENVS[name.removeprefix("investigate-speed-margin-")], steps, seeds or SEEDS)
     if name == "first-run-cartpole":
         return screen("first_run_cartpole", "CartPoleSafe-v0", steps or FIRST_RUN_STEPS, seeds or SEEDS, "first_run_cartpole")
     if name.startswith("decide-lsac-"):

@@ -1,5 +1,6 @@
 # LSAC and SSAC investigations, evaluated as the main runs (docs/investigations/): python -m experiments.run
-# investigate-lambda-linear | investigate-lambda-lr | investigate-lyapunov-output[-pc] | investigate-ssac-fixed-lambda-<task>.
+# investigate-lambda-linear | investigate-lambda-lr | investigate-lyapunov-output[-pc] | investigate-ssac-fixed-lambda-<task>
+# | investigate-speed-margin-<task>.
 variants:
   # The paper's linear multiplier update (LSAC's default before "log"), at the default learning rate and 10x faster.
   lsac_lambda=linear:
@@ -18,3 +19,9 @@ variants:
   ssac_lambda=80:
     base: offpolicy_final/ssac
     hyperparams: {lambda_init: 80.0, lambda_learning_rate: 1e-12}
+  # The final LSAC trained against a speed limit 0.4 m/s below the task's 2.7 and evaluated on the task: the final
+  # LSAC's speed exceeds 2.7 + 0.4 on one step in 200 (experiments.speed_profile), so the margin would move its
+  # 99.5th percentile to the limit if the gait kept its spread (docs/investigations/mujoco_speed_limit.md).
+  lsac_speed_margin=0.4:
+    base: offpolicy_final/lsac
+    train_env_kwargs: {velocity_limit: 2.3}
