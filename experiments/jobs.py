@@ -419,24 +419,28 @@ def fixed_lambda_ssac(env_id: str, steps: int | None = None, seeds: tuple[int, .
     ]
 
 
-def speed_margin_lsac(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+def speed_margin(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
     """
-    Investigation (``investigate-speed-margin-<task>``): the variant ``lsac_speed_margin=0.4`` of
-    ``variants/investigations.yml`` (the final LSAC trained against a lower speed limit) trained and evaluated on the
-    task as the final comparison's LSAC (:func:`off_policy_final`), so its rows stand beside ``offpolicy_<env>``'s.
+    Investigation (``investigate-speed-margin-<task>``): the variants ``lsac_speed_margin=0.4`` and its control
+    ``ssac_speed_margin=0.4`` of ``variants/investigations.yml`` (the final LSAC and SSAC trained against a lower speed
+    limit), each trained and evaluated on the task as the final comparison's LSAC or SSAC (:func:`off_policy_final`),
+    so that their rows stand beside ``offpolicy_<env>``'s.
 
     :param env_id: ``HalfCheetahSafe-v0`` or ``AntSafe-v0``.
     :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
     :param seeds: Seeds.
-    :return: The jobs.
+    :return: The jobs, seed-major.
     """
-    label = "lsac_speed_margin=0.4"
-    variant = load_variants("investigations")[label]
-    return [
-        dataclasses.replace(job, experiment="investigate_speed_margin", group=label, train_env_kwargs=variant.train_env_kwargs)
-        for job in off_policy_final(env_id, steps, seeds)
-        if job.group == "lsac"
-    ]
+    variants = load_variants("investigations")
+    jobs = []
+    for job in off_policy_final(env_id, steps, seeds):
+        label = f"{job.group}_speed_margin=0.4"
+        if label in variants:
+            train_env_kwargs = variants[label].train_env_kwargs
+            jobs.append(
+                dataclasses.replace(job, experiment="investigate_speed_margin", group=label, train_env_kwargs=train_env_kwargs)
+            )
+    return jobs
 
 
 #: README's main job (``examples/train_lsac_cartpole.py``): its budget.

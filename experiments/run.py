@@ -76,7 +76,7 @@ from experiments.jobs import (
     on_policy_final,
     screen,
     screen_lcpo_t,
-    speed_margin_lsac,
+    speed_margin,
 )
 from experiments.resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
 
@@ -161,7 +161,7 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
     if name.startswith("investigate-ssac-fixed-lambda-"):
         return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
     if name.startswith("investigate-speed-margin-"):
-        return speed_margin_lsac(ENVS[name.removeprefix("investigate-speed-margin-")], steps, seeds or SEEDS)
+        return speed_margin(ENVS[name.removeprefix("investigate-speed-margin-")], steps, seeds or SEEDS)
     if name == "first-run-cartpole":
         return screen("first_run_cartpole", "CartPoleSafe-v0", steps or FIRST_RUN_STEPS, seeds or SEEDS, "first_run_cartpole")
     if name.startswith("decide-lsac-"):

@@ -342,16 +342,19 @@ def test_fixed_lambda_ssac_is_the_final_comparisons_ssac_with_its_multiplier_hel
     assert job.experiment == "investigate_ssac_fixed_lambda" and not job.certificate
 
 
-def test_speed_margin_lsac_trains_the_final_lsac_against_a_lower_limit_and_evaluates_on_the_task():
+def test_speed_margin_trains_the_final_lsac_and_ssac_against_a_lower_limit_and_evaluates_on_the_task():
     final = {j.group: j for j in run_py.build_jobs("offpolicy-halfcheetah-final", None, (0,), False)}
     jobs = run_py.build_jobs("investigate-speed-margin-halfcheetah", None, None, False)
-    assert [j.seed for j in jobs] == [0, 1, 2] and {j.group for j in jobs} == {"lsac_speed_margin=0.4"}
-    job, lsac = jobs[0], final["lsac"]
-    same = ("algo", "env_id", "steps", "env_kwargs", "hyperparams", "recovery", "certificate")
-    assert {k: job.to_dict()[k] for k in same} == {k: lsac.to_dict()[k] for k in same}
-    assert job.train_env_kwargs == (("velocity_limit", 2.3),) and job.env_kwargs == ()  # evaluated at the task's 2.7
-    command = run_py.train_command(job, "logs")
-    assert command[command.index("--env-kwargs") + 1] == "velocity_limit:2.3"
+    assert [(j.group, j.seed) for j in jobs] == [
+        (f"{algo}_speed_margin=0.4", seed) for seed in (0, 1, 2) for algo in ("lsac", "ssac")
+    ]
+    for job in jobs[:2]:
+        base = final[job.algo]
+        same = ("algo", "env_id", "steps", "env_kwargs", "hyperparams", "recovery", "certificate")
+        assert {k: job.to_dict()[k] for k in same} == {k: base.to_dict()[k] for k in same}
+        assert job.train_env_kwargs == (("velocity_limit", 2.3),) and job.env_kwargs == ()  # evaluated at the task's 2.7
+        command = run_py.train_command(job, "logs")
+        assert command[command.index("--env-kwargs") + 1] == "velocity_limit:2.3"
 
 
 def test_final_on_policy_comparison_runs_lcpos_default_its_control_and_cpo_on_every_seed():

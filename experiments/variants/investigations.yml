@@ -25,3 +25,7 @@ variants:
   lsac_speed_margin=0.4:
     base: offpolicy_final/lsac
     train_env_kwargs: {velocity_limit: 2.3}
+  # Its control: the tuned SSAC with the same margin (is it LSAC or the margin that keeps the steps under 2.7?).
+  ssac_speed_margin=0.4:
+    base: offpolicy_final/ssac
+    train_env_kwargs: {velocity_limit: 2.3}
