@@ -460,7 +460,7 @@ def test_third_party_tasks_train_with_their_own_zoo_file_and_the_final_compariso
     import yaml
 
     jobs = run_py.build_jobs("offpolicy-ballrun-final", None, (0,), paper_budget=False)
-    assert [(job.group, job.steps) for job in jobs] == [("lsac", 100_000), ("ssac", 100_000), ("sac", 100_000)]
+    assert [(job.group, job.steps) for job in jobs] == [("lsac", 50_000), ("ssac", 50_000), ("sac", 50_000)]
     assert dict(jobs[1].hyperparams) == {"cost_gamma": "0.99", "cost_limit": "0.1"}, "the tuned SSAC of results.md (a)"
     for job in jobs:
         command = run_py.train_command(job, "logs")
@@ -469,6 +469,7 @@ def test_third_party_tasks_train_with_their_own_zoo_file_and_the_final_compariso
         entries = yaml.safe_load(conf.read_text())
         assert set(entries) == set(run_py.THIRD_PARTY_ENVS.values())
         assert all(entry["env_wrapper"] == "sb3_lyapunov.rl_zoo.wrappers.monitor_episode_cost" for entry in entries.values())
+        assert all(entry["n_timesteps"] == job.steps for entry in entries.values()), "the zoo file's budget is the job's"
         assert command[command.index("--gym-packages") + 1] == "bullet_safety_gym"
         assert command[command.index("--checkpoint-every") + 1] == "0", "a pybullet simulation cannot be checkpointed"
     package_task = run_py.train_command(run_py.build_jobs("offpolicy-halfcheetah-final", None, (0,), False)[0], "logs")
