@@ -432,17 +432,14 @@ def evaluate(job_dir: str) -> None:
     :param job_dir: The job's folder (with ``job.json``).
     """
     import torch as th
-    from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from experiments.trained import CLASSES
-    from sb3_lyapunov import CPO, LCPO
+    from experiments.trained import ALL_CLASSES
     from sb3_lyapunov.evaluation import certify_uub, evaluate_recovery, evaluate_safety
 
     th.set_num_threads(1)
     with open(os.path.join(job_dir, "job.json")) as file:
         spec = json.load(file)
-    classes: dict[str, type[BaseAlgorithm]] = {**CLASSES, "lcpo": LCPO, "cpo": CPO}
-    model = classes[spec["algo"]].load(spec["model_path"], device="cpu")
+    model = ALL_CLASSES[spec["algo"]].load(spec["model_path"], device="cpu")
     env_id, env_kwargs, seed = spec["env_id"], spec["env_kwargs"], spec["seed"]
     if env_package(env_id):
         importlib.import_module(env_package(env_id))  # registers the task

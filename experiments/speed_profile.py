@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
-from experiments.trained import CLASSES
+from experiments.trained import ALL_CLASSES
 
 #: The violation speed of the authors' code (``violation_velocity=3.0``).
 AUTHORS_VIOLATION_SPEED = 3.0
@@ -100,17 +100,13 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch as th
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
-    from sb3_lyapunov import CPO, LCPO
 
     th.set_num_threads(1)
-    classes: dict[str, type[BaseAlgorithm]] = {**CLASSES, "lcpo": LCPO, "cpo": CPO}
     rows = []
     for path in sorted(glob.glob(os.path.join(args.runs, args.experiment, "*", "job.json"))):
         with open(path) as file:
             job = json.load(file)  # written when the run's training is done, with its final model's path
-        model = classes[job["algo"]].load(job["model_path"], device="cpu")
+        model = ALL_CLASSES[job["algo"]].load(job["model_path"], device="cpu")
         env = gym.make(job["env_id"], **job["env_kwargs"])
         profile = speed_profile(model, env, args.episodes, seed=10_000 + job["seed"])
         rows.append({"run": f"{job['group']} seed {job['seed']}", **profile})

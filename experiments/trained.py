@@ -1,4 +1,7 @@
-"""The trained off-policy models of an experiment of ``python -m experiments.run``, for the probes of final policies."""
+"""
+The algorithms of the experiments' jobs, and the trained off-policy models of an experiment of
+``python -m experiments.run``, for the probes of final policies.
+"""
 
 from __future__ import annotations
 
@@ -11,10 +14,12 @@ from typing import Any
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_lyapunov import LSAC, SSAC
+from sb3_lyapunov import CPO, LCPO, LSAC, SSAC
 
 #: The off-policy algorithms of the experiments' jobs, by their ``algo`` name.
 CLASSES: dict[str, type[BaseAlgorithm]] = {"lsac": LSAC, "ssac": SSAC, "sac": SAC}
+#: Every algorithm of the experiments' jobs (off- and on-policy), by its ``algo`` name.
+ALL_CLASSES: dict[str, type[BaseAlgorithm]] = {**CLASSES, "lcpo": LCPO, "cpo": CPO}
 
 
 def trained_models(
