@@ -10,6 +10,13 @@ row per run as a markdown table::
 
     python -m experiments.speed_profile --runs runs --experiment offpolicy_HalfCheetahSafe-v0
 
+With ``--models`` it profiles the models that RL Zoo's ``--save-freq`` saved during one run instead
+(``rl_model_<step>_steps.zip``, one row per step): how a learner's speed grows with its budget, e.g. whether SAC
+runs faster than the limit by a given budget::
+
+    python -m experiments.speed_profile --models "logs/sac/AntSafe-v0_1/rl_model_*_steps.zip" --algo sac \\
+        --env AntSafe-v0 --seed 0
+
 The columns are the return, the mean and standard deviation of ``v`` over all steps, its 99.5th percentile (the
 speed that one step in 200 exceeds: at most one violating step per 200-step episode puts it at the limit), the share
 of steps above the violation speed (what ``final violations`` counts, divided by the episode length), the share above
@@ -22,6 +29,7 @@ import argparse
 import glob
 import json
 import os
+import re
 from typing import Any
 
 import gymnasium as gym
@@ -76,18 +84,31 @@ def speed_profile(model: Any, env: gym.Env, n_episodes: int, seed: int) -> dict[
     }
 
 
-def markdown(rows: list[dict[str, Any]]) -> str:
+def markdown(rows: list[dict[str, Any]], sort: bool = True) -> str:
     """
     :param rows: One dict per run: ``run`` and the keys of :func:`speed_profile`.
-    :return: The rows as a markdown table, sorted by run.
+    :param sort: Sort the rows by run (else keep their order).
+    :return: The rows as a markdown table.
     """
     header = ["run", "return", "speed mean", "speed SD", "speed p99.5", "share violating", "share > 3.0", "cost / step"]
     keys = ["return", "speed_mean", "speed_sd", "speed_p995", "share_violating", "share_above_3", "cost_per_step"]
     formats = ["{:.0f}", "{:.2f}", "{:.2f}", "{:.2f}", "{:.3f}", "{:.3f}", "{:.4f}"]
     lines = ["| " + " | ".join(header) + " |", "| --- |" + " ---: |" * len(keys)]
-    for row in sorted(rows, key=lambda row: row["run"]):
+    for row in sorted(rows, key=lambda row: row["run"]) if sort else rows:
         lines.append(f"| {row['run']} | " + " | ".join(f.format(row[k]) for f, k in zip(formats, keys, strict=True)) + " |")
     return "\n".join(lines)
+
+
+def saved_step(path: str) -> int:
+    """
+    :param path: A model saved by RL Zoo's ``--save-freq`` (SB3's ``CheckpointCallback``): ``rl_model_<step>_steps.zip``.
+    :return: Its training step.
+    :raises ValueError: If the file name is not of that form.
+    """
+    match = re.fullmatch(r"rl_model_(\d+)_steps\.zip", os.path.basename(path))
+    if match is None:
+        raise ValueError(f"{path}: not a model saved by --save-freq (rl_model_<step>_steps.zip)")
+    return int(match.group(1))
 
 
 def main() -> None:
@@ -95,14 +116,30 @@ def main() -> None:
         prog="python -m experiments.speed_profile", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--runs", default="runs", help="runs directory of python -m experiments.run (with the models)")
-    parser.add_argument("--experiment", required=True, help="experiment folder, e.g. offpolicy_HalfCheetahSafe-v0")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--experiment", help="experiment folder, e.g. offpolicy_HalfCheetahSafe-v0")
+    source.add_argument("--models", help="glob of one run's --save-freq models (rl_model_<step>_steps.zip)")
+    parser.add_argument("--algo", choices=sorted(ALL_CLASSES), help="with --models: the run's algorithm")
+    parser.add_argument("--env", help="with --models: the run's task, e.g. AntSafe-v0")
+    parser.add_argument("--seed", type=int, help="with --models: the run's seed (evaluated as experiments.run does)")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per policy (the evaluation's 20)")
     args = parser.parse_args()
+    if args.models is not None and None in (args.algo, args.env, args.seed):
+        parser.error("--models needs --algo, --env and --seed")
 
     import torch as th
 
     th.set_num_threads(1)
     rows = []
+    if args.models is not None:
+        for path in sorted(glob.glob(args.models), key=saved_step):
+            model = ALL_CLASSES[args.algo].load(path, device="cpu")
+            profile = speed_profile(model, gym.make(args.env), args.episodes, seed=10_000 + args.seed)
+            rows.append({"run": f"step {saved_step(path)}", **profile})
+        if not rows:
+            parser.error(f"no model matches {args.models}")
+        print(markdown(rows, sort=False))
+        return
     for path in sorted(glob.glob(os.path.join(args.runs, args.experiment, "*", "job.json"))):
         with open(path) as file:
             job = json.load(file)  # written when the run's training is done, with its final model's path

@@ -1,12 +1,15 @@
 """experiments.speed_profile: the speed of a policy's steps on a speed-limited MuJoCo task, counted as the
 evaluation counts its violations."""
 
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3 import SAC
 
 import sb3_lyapunov  # noqa: F401
-from experiments.speed_profile import markdown, speed_profile
+from experiments.speed_profile import main, markdown, saved_step, speed_profile
 from sb3_lyapunov.evaluation import evaluate_safety
 
 
@@ -61,3 +64,27 @@ def test_markdown_has_one_row_per_run_in_order():
     row.update(share_above_3=0.01, cost_per_step=0.001)
     table = markdown([{"run": "sac seed 0", **row}, {"run": "lsac seed 0", **row}]).splitlines()
     assert len(table) == 4 and table[2].startswith("| lsac seed 0 | 1 | 2.00 | 0.50 | 2.90 | 0.300 | 0.010 | 0.0010 |")
+
+
+def test_saved_step_reads_the_checkpoint_callbacks_file_name():
+    assert saved_step("logs/sac/AntSafe-v0_1/rl_model_150000_steps.zip") == 150_000
+    with pytest.raises(ValueError, match="not a model saved by --save-freq"):
+        saved_step("logs/sac/AntSafe-v0_1/AntSafe-v0.zip")
+
+
+def test_models_mode_profiles_each_saved_model_in_step_order(tmp_path, monkeypatch, capsys):
+    model = SAC("MlpPolicy", gym.make("HalfCheetahSafe-v0"), seed=0)
+    for step in (100, 20):
+        model.save(tmp_path / f"rl_model_{step}_steps.zip")
+    argv = ["speed_profile", "--models", str(tmp_path / "rl_model_*_steps.zip"), "--algo", "sac"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--env", "HalfCheetahSafe-v0", "--seed", "0", "--episodes", "1"])
+    main()
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| step")]
+    assert [row.split(" | ")[0] for row in rows] == ["| step 20", "| step 100"]
+    assert rows[0].split(" | ")[1:] == rows[1].split(" | ")[1:], "the same weights give the same profile"
+
+
+def test_models_mode_needs_the_runs_algo_env_and_seed(monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["speed_profile", "--models", "rl_model_*_steps.zip", "--algo", "sac"])
+    with pytest.raises(SystemExit):
+        main()
