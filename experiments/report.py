@@ -412,7 +412,50 @@ def certificate_blocks(frame: pd.DataFrame) -> dict[str, str]:
     """
     short = frame["experiment"].str.startswith("short_")
     parts = {"certificates": frame[~short], "certificates_short": frame[short]}
-    return {name: markdown_certificates(part) for name, part in parts.items() if len(part)}
+    blocks = {name: markdown_certificates(part) for name, part in parts.items() if len(part)}
+    final = frame[frame["experiment"].str.startswith(FINAL_PREFIXES)]
+    if len(final):
+        blocks["certificates_summary"] = markdown_certificate_summary(final)
+    return blocks
+
+
+#: The experiments of the final comparisons (``offpolicy_<env>``, ``onpolicy_<env>``), whose certificates results.md
+#: summarises.
+FINAL_PREFIXES = ("offpolicy_", "onpolicy_")
+#: The verdicts of :func:`sb3_lyapunov.evaluation.certify_uub`, in the summary's column order.
+VERDICTS = ("holds", "does not hold", "not enough edge samples")
+
+
+def markdown_certificate_summary(frame: pd.DataFrame) -> str:
+    """
+    :param frame: The certificates table.
+    :return: One markdown row per experiment, policy and start distribution: the seeds, how many runs have each
+        verdict, and the median decrease margin (with its range over the runs that reached the edge set).
+    """
+    lines = [
+        "| experiment | policy | starts | seeds | " + " | ".join(VERDICTS) + " | decrease margin: median [range] |",
+        "| --- | --- | --- | --- |" + " ---: |" * len(VERDICTS) + " --- |",
+    ]
+    frame = frame.sort_values("experiment", key=lambda column: column.map(certificate_order), kind="stable")
+    for (experiment, group, starts), block in frame.groupby(["experiment", "group", "starts"], sort=False):
+        counts = [str(int((block["verdict"] == verdict).sum())) for verdict in VERDICTS]
+        reached = block.loc[block["verdict"] != "not enough edge samples", "margin"]
+        margin = f"{reached.median():.3g} [{reached.min():.3g}, {reached.max():.3g}]" if len(reached) else ""
+        seeds = seed_list(block["seed"])
+        lines.append(f"| {experiment} | {group} | {starts} | {seeds} | " + " | ".join(counts) + f" | {margin} |")
+    return "\n".join(lines) + "\n"
+
+
+def certificate_order(experiment: str) -> tuple[int, str]:
+    """
+    :param experiment: An experiment name.
+    :return: Its sort key in the certificate tables: the toy tasks' final comparisons first, then the other tasks',
+        then the investigations, then the rest, each by name.
+    """
+    toy = experiment.endswith(("_CartPoleSafe-v0", "_PointCircle-v0"))
+    final = experiment.startswith(FINAL_PREFIXES)
+    rank = 0 if final and toy else 1 if final else 2 if experiment.startswith("investigate_") else 3
+    return rank, experiment
 
 
 def markdown_certificates(frame: pd.DataFrame) -> str:
@@ -430,11 +473,7 @@ def markdown_certificates(frame: pd.DataFrame) -> str:
         "| --- | --- | ---: | --- | --- | ---: | ---: | ---: | --- | ---: | ---: |",
     ]
 
-    def order(experiment: str) -> tuple[int, str]:
-        main = experiment.endswith(("_CartPoleSafe-v0", "_PointCircle-v0")) and not experiment.startswith("investigate_")
-        return (0 if main else 1 if experiment.startswith("investigate_") else 2), experiment
-
-    frame = frame.sort_values("experiment", key=lambda column: column.map(order), kind="stable")
+    frame = frame.sort_values("experiment", key=lambda column: column.map(certificate_order), kind="stable")
     for row in frame.itertuples(index=False):
         edge_instant = str(int(row.N)) if np.isfinite(row.N) else ""
         margin = f"{number(row.margin)} [{number(row.margin_low)}, {number(row.margin_high)}]"
@@ -683,11 +722,13 @@ def tables_from_csv(out_results: str, docs: list[str] | None, experiments: list[
     """
     The summary tables from the per-run table alone (``<out_results>/runs.csv``, which ``run --results-csv``
     keeps up to date run by run), without the runs' folders: rewrites ``summary.csv`` and fills the markers of these
-    experiments (and the ``runs`` table when ``experiments`` is ``None``) in each page of ``docs``.
+    experiments (and the ``runs`` and certificate tables, from ``certificates.csv``, when ``experiments`` is
+    ``None``) in each page of ``docs``.
 
     :param out_results: The folder holding ``runs.csv`` (e.g. ``experiments/results``).
     :param docs: The markdown pages to fill (e.g. :func:`marked_pages`), or ``None``.
-    :param experiments: Only these experiments' tables (``None``: every table of ``runs.csv``).
+    :param experiments: Only these tables (``None``: every table; a certificate table by its name, e.g.
+        ``certificates_summary``).
     :return: The markdown tables by name.
     :raises SystemExit: If ``runs.csv`` is missing, or holds none of ``experiments``.
     """
@@ -698,6 +739,9 @@ def tables_from_csv(out_results: str, docs: list[str] | None, experiments: list[
     summary = summary_table(runs)
     summary.to_csv(os.path.join(out_results, "summary.csv"), index=False, float_format=FLOAT_FORMAT)
     blocks = {"runs": markdown_runs(runs), **markdown_summary(summary)}
+    certificates = os.path.join(out_results, "certificates.csv")
+    if os.path.exists(certificates):
+        blocks.update(certificate_blocks(pd.read_csv(certificates)))
     if experiments is not None:
         missing = sorted(set(experiments) - set(blocks))
         if missing:

@@ -342,4 +342,53 @@ def test_certificates_of_the_short_runs_go_to_their_own_table():
     blocks = report.certificate_blocks(frame)
     assert "offpolicy_CartPoleSafe-v0" in blocks["certificates"] and "short_" not in blocks["certificates"]
     assert "short_offpolicy_AntSafe-v0" in blocks["certificates_short"] and "CartPole" not in blocks["certificates_short"]
-    assert set(report.certificate_blocks(frame.iloc[:1])) == {"certificates"}  # no short run: no block for its page
+    assert "certificates_summary" in report.certificate_blocks(frame.iloc[:1])
+    assert set(report.certificate_blocks(frame.iloc[1:])) == {"certificates_short"}  # no final run: no summary
+
+
+CERTIFICATE = {
+    "n_edge_states": 10, "episodes_ending_in_edge": 0, "N": 5.0, "margin_low": 0.0, "margin_high": 0.0,
+    "alpha1": 1.0, "alpha2": 2.0,
+}  # fmt: skip
+
+
+def test_certificate_summary_counts_each_verdict_of_the_final_comparisons():
+    rows = [
+        ("onpolicy_CartPoleSafe-v0", "lcpo", 0, "holds", -0.02),
+        ("onpolicy_CartPoleSafe-v0", "lcpo", 1, "does not hold", 0.01),
+        ("onpolicy_CartPoleSafe-v0", "lcpo", 2, "holds", -0.04),
+        ("offpolicy_PointCircle-v0", "lsac", 0, "not enough edge samples", 0.0),
+        ("offpolicy_PointCircle-v0", "lsac", 1, "does not hold", 0.3),
+        ("investigate_budget", "lsac_100k", 0, "holds", -1.0),
+    ]
+    frame = pd.DataFrame(
+        [
+            {"experiment": e, "group": g, "seed": seed, "starts": "task_starts", "verdict": v, "margin": m, **CERTIFICATE}
+            for e, g, seed, v, m in rows
+        ]
+    )
+    lines = report.certificate_blocks(frame)["certificates_summary"].splitlines()
+    assert lines[0].startswith("| experiment | policy | starts | seeds | holds | does not hold | not enough edge samples")
+    assert lines[2:] == [
+        "| offpolicy_PointCircle-v0 | lsac | task_starts | 0,1 | 0 | 1 | 1 | 0.3 [0.3, 0.3] |",
+        "| onpolicy_CartPoleSafe-v0 | lcpo | task_starts | 0,1,2 | 2 | 1 | 0 | -0.02 [-0.04, 0.01] |",
+    ], "the final comparisons only, toy tasks first; the margin over the runs that reached the edge set"
+
+
+def test_tables_from_csv_fills_the_certificate_tables_from_their_csv(tmp_path):
+    results = tmp_path / "results"
+    results.mkdir()
+    columns = ["final_return", "final_cost", "final_violations", "final_length", "final_stochastic_return"]
+    columns += ["final_stochastic_cost", "final_stochastic_violations", "train_violating_episode_fraction"]
+    row = {"experiment": "alpha", "env": "E", "group": "g", "steps": 10, "seed": 0}
+    pd.DataFrame([row | dict.fromkeys([*columns, "train_cost_mean", "train_wall_s"], 1.0)]).to_csv(
+        results / "runs.csv", index=False
+    )
+    certificate = {"experiment": "offpolicy_CartPoleSafe-v0", "group": "lsac", "seed": 3, "starts": "task_starts"}
+    pd.DataFrame([{**certificate, "verdict": "does not hold", "margin": 0.1, **CERTIFICATE}]).to_csv(
+        results / "certificates.csv", index=False
+    )
+    page = tmp_path / "results.md"
+    page.write_text("<!-- table:certificates_summary -->\n<!-- /table -->\n")
+    report.tables_from_csv(str(results), [str(page)], ["certificates_summary"])
+    assert "| offpolicy_CartPoleSafe-v0 | lsac | task_starts | 3 | 0 | 1 | 0 | 0.1 [0.1, 0.1] |" in page.read_text()
