@@ -421,14 +421,21 @@ def fixed_lambda_ssac(env_id: str, steps: int | None = None, seeds: tuple[int, .
     ]
 
 
-def speed_margin(env_id: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS) -> list[Job]:
+def final_pair(
+    env_id: str, suffix: str, experiment: str, steps: int | None = None, seeds: tuple[int, ...] = SEEDS
+) -> list[Job]:
     """
-    Investigation (``investigate-speed-margin-<task>``): the variants ``lsac_speed_margin=0.4`` and its control
-    ``ssac_speed_margin=0.4`` of ``variants/investigations.yml`` (the final LSAC and SSAC trained against a lower speed
-    limit), each trained and evaluated on the task as the final comparison's LSAC or SSAC (:func:`off_policy_final`),
-    so that their rows stand beside ``offpolicy_<env>``'s.
+    Investigation: the variants ``lsac_<suffix>`` and ``ssac_<suffix>`` of ``variants/investigations.yml`` (the final
+    LSAC and SSAC with one change; each pair's SSAC is the control that tells LSAC from the change), each trained and
+    evaluated on the task as the final comparison's LSAC or SSAC (:func:`off_policy_final`), so that their rows stand
+    beside ``offpolicy_<env>``'s.
 
-    :param env_id: ``HalfCheetahSafe-v0`` or ``AntSafe-v0``.
+    - ``investigate-speed-margin-<task>``: suffix ``speed_margin=0.4`` (trained against a lower speed limit);
+    - ``investigate-lambda-max-<task>``: suffix ``lambda_max=800`` (the multiplier's bound raised tenfold).
+
+    :param env_id: The task.
+    :param suffix: The variants' label after ``lsac_`` / ``ssac_``.
+    :param experiment: Experiment name of the rows.
     :param steps: Training steps per run (``None``: ``DECIDE_STEPS``).
     :param seeds: Seeds.
     :return: The jobs, seed-major.
@@ -436,13 +443,20 @@ def speed_margin(env_id: str, steps: int | None = None, seeds: tuple[int, ...] =
     variants = load_variants("investigations")
     jobs = []
     for job in off_policy_final(env_id, steps, seeds):
-        label = f"{job.group}_speed_margin=0.4"
+        label = f"{job.group}_{suffix}"
         if label in variants:
-            train_env_kwargs = variants[label].train_env_kwargs
-            jobs.append(
-                dataclasses.replace(job, experiment="investigate_speed_margin", group=label, train_env_kwargs=train_env_kwargs)
-            )
+            variant = variants[label]
+            train_env_kwargs = variant.train_env_kwargs or job.train_env_kwargs
+            changed = {"hyperparams": variant.hyperparams, "train_env_kwargs": train_env_kwargs}
+            jobs.append(dataclasses.replace(job, experiment=experiment, group=label, **changed))
     return jobs
+
+
+#: The paired investigations of :func:`final_pair`: experiment name prefix -> (variant suffix, experiment of the rows).
+FINAL_PAIRS = {
+    "investigate-speed-margin-": ("speed_margin=0.4", "investigate_speed_margin"),
+    "investigate-lambda-max-": ("lambda_max=800", "investigate_lambda_max"),
+}
 
 
 #: README's main job (``examples/train_lsac_cartpole.py``): its budget.

@@ -58,6 +58,7 @@ from experiments.jobs import (
     CERT_START_OUTSIDE,
     DECIDE_SEEDS,
     DECIDE_STEPS,
+    FINAL_PAIRS,
     FIRST_RUN_STEPS,
     LCPO_T_SCREEN_SEEDS,
     PAPER_STEPS,
@@ -67,6 +68,7 @@ from experiments.jobs import (
     START_OUTSIDE_MAGNITUDES,
     Job,
     ablation_safe_x,
+    final_pair,
     fixed_lambda_ssac,
     investigation,
     longer_budget,
@@ -76,7 +78,6 @@ from experiments.jobs import (
     on_policy_final,
     screen,
     screen_lcpo_t,
-    speed_margin,
 )
 from experiments.resumable_train import CHECKPOINT_EVERY, checkpoint_info, latest_checkpoint
 
@@ -115,6 +116,7 @@ EXPERIMENTS += [f"screen-{kind}-{short}" for kind in ("lsac", "ssac", "schedule"
 EXPERIMENTS += ["decide-lsac-cartpole", "decide-lsac-pointcircle"]
 EXPERIMENTS += ["investigate-ssac-fixed-lambda-cartpole", "investigate-ssac-fixed-lambda-pointcircle"]
 EXPERIMENTS += ["investigate-speed-margin-halfcheetah", "investigate-speed-margin-ant"]
+EXPERIMENTS += ["investigate-lambda-max-ballrun", "investigate-lambda-max-carrun"]
 EXPERIMENTS += ["first-run-cartpole"]
 EXPERIMENTS += ["screen-lcpo-t-cartpole", "screen-lcpo-t-pointcircle"]
 
@@ -160,8 +162,10 @@ def build_jobs(name: str, steps: int | None, seeds: tuple[int, ...] | None, pape
         return off_policy_final(final_env, steps, seeds) if seeds else off_policy_final(final_env, steps)
     if name.startswith("investigate-ssac-fixed-lambda-"):
         return fixed_lambda_ssac(ENVS[name.removeprefix("investigate-ssac-fixed-lambda-")], steps, seeds or SEEDS)
-    if name.startswith("investigate-speed-margin-"):
-        return speed_margin(ENVS[name.removeprefix("investigate-speed-margin-")], steps, seeds or SEEDS)
+    for prefix, (suffix, experiment) in FINAL_PAIRS.items():
+        if name.startswith(prefix):
+            final_env = {**ENVS, **THIRD_PARTY_ENVS}[name.removeprefix(prefix)]
+            return final_pair(final_env, suffix, experiment, steps, seeds or SEEDS)
     if name == "first-run-cartpole":
         return screen("first_run_cartpole", "CartPoleSafe-v0", steps or FIRST_RUN_STEPS, seeds or SEEDS, "first_run_cartpole")
     if name.startswith("decide-lsac-"):

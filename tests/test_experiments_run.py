@@ -357,6 +357,22 @@ def test_speed_margin_trains_the_final_lsac_and_ssac_against_a_lower_limit_and_e
         assert command[command.index("--env-kwargs") + 1] == "velocity_limit:2.3"
 
 
+def test_lambda_max_raises_only_the_bound_of_the_final_lsac_and_ssac_on_the_bullet_task():
+    final = {j.group: j for j in run_py.build_jobs("offpolicy-ballrun-final", None, (0,), False)}
+    jobs = run_py.build_jobs("investigate-lambda-max-ballrun", None, (0, 1), False)
+    assert [(j.group, j.seed) for j in jobs] == [
+        (f"{algo}_lambda_max=800", seed) for seed in (0, 1) for algo in ("lsac", "ssac")
+    ]
+    for job in jobs[:2]:
+        base = final[job.algo]
+        same = ("algo", "env_id", "steps", "env_kwargs", "train_env_kwargs", "recovery", "certificate")
+        assert {k: job.to_dict()[k] for k in same} == {k: base.to_dict()[k] for k in same}
+        assert job.hyperparams == (*base.hyperparams, ("lambda_max", "800.0"))
+        assert job.experiment == "investigate_lambda_max" and job.steps == 50_000
+        command = run_py.train_command(job, "logs")
+        assert "--gym-packages" in command and "lambda_max:800.0" in command
+
+
 def test_final_on_policy_comparison_runs_lcpos_default_its_control_and_cpo_on_every_seed():
     jobs = run_py.build_jobs("onpolicy-halfcheetah-final", None, (0, 1), False)
     groups = {seed: {j.group for j in jobs if j.seed == seed} for seed in (0, 1)}

@@ -1,6 +1,6 @@
 # LSAC and SSAC investigations, evaluated as the main runs (docs/investigations/): python -m experiments.run
 # investigate-lambda-linear | investigate-lambda-lr | investigate-lyapunov-output[-pc] | investigate-ssac-fixed-lambda-<task>
-# | investigate-speed-margin-<task>.
+# | investigate-speed-margin-<task> | investigate-lambda-max-<task>.
 variants:
   # The paper's linear multiplier update (LSAC's default before "log"), at the default learning rate and 10x faster.
   lsac_lambda=linear:
@@ -29,3 +29,13 @@ variants:
   ssac_speed_margin=0.4:
     base: offpolicy_final/ssac
     train_env_kwargs: {velocity_limit: 2.3}
+  # Bullet-Safety-Gym's Run tasks pay 60 per metre of progress: SAC earns about 10 per step more than at the speed
+  # limit, against about 1.5 on HalfCheetah-Safe, where LSAC's multiplier ends at 11-28. A bound of 80 (the paper's)
+  # then caps the penalty below what the reward pays for speeding. The final LSAC and SSAC with the bound raised
+  # tenfold; SSAC is the control (is it the bound, or LSAC's critic, that keeps the cost down?).
+  lsac_lambda_max=800:
+    base: offpolicy_final/lsac
+    hyperparams: {lambda_max: 800.0}
+  ssac_lambda_max=800:
+    base: offpolicy_final/ssac
+    hyperparams: {lambda_max: 800.0}
