@@ -15,8 +15,8 @@ Every argument but ``--checkpoint-every`` (steps between checkpoints, default 10
   training loop (off-policy: after the gradient steps of step n; on-policy: between two iterations): the model
   (``model.zip``: networks, optimizers, multipliers, entropy coefficient, ``num_timesteps``, ``_n_updates``,
   ``_last_obs``, episode-info buffers), the replay buffer (``replay_buffer.pkl``, off-policy), and ``state.pkl``:
-  the training environment as it is (every wrapper, the episode in progress, its RNG; a MuJoCo env's full
-  integration state), the RNG states of torch, NumPy, ``random`` and of the action space, the logger's values not
+  the training environment as it is (every wrapper, the episode in progress, its RNG; a MuJoCo env's ``MjData``
+  whole), the RNG states of torch, NumPy, ``random`` and of the action space, the logger's values not
   yet written, and the sizes of the monitor file(s) and ``progress.csv``; ``checkpoint.json`` has the step and the
   training wall time so far. A checkpoint is written into ``step_<n>.tmp`` and renamed when complete (a rename is
   atomic), then older ones are removed, so a kill at any moment leaves the last complete checkpoint;
@@ -120,23 +120,30 @@ def monitors(env: VecEnv) -> list[Monitor]:
     return [monitor for monitor in found if monitor is not None]
 
 
-def _restore_mujoco_env(cls: type, args: tuple, kwargs: dict[str, Any], attributes: dict[str, Any], state: np.ndarray) -> Any:
+def _restore_mujoco_env(cls: type, args: tuple, kwargs: dict[str, Any], attributes: dict[str, Any], data: Any) -> Any:
     """
-    Unpickle a MuJoCo environment: build it again, then set its attributes and its simulator state.
+    Unpickle a MuJoCo environment: build it again, then set its attributes and its simulator data.
 
     :param cls: Its class.
     :param args: Its constructor's positional arguments (``EzPickle``).
     :param kwargs: Its constructor's keyword arguments (``EzPickle``).
     :param attributes: Its attributes other than the simulator (``model``, ``data``, the renderer).
-    :param state: ``mj_getState(model, data, mjSTATE_INTEGRATION)``.
+    :param data: Its ``MjData`` whole: the integration state and the quantities the last step derived from it,
+        which a task may read before its next step (Ant-Safe's reward reads the torso position that ``mj_step``
+        computed before it integrated; ``mj_forward`` on the state alone would give the integrated one). A checkpoint
+        written before this held ``mj_getState(model, data, mjSTATE_INTEGRATION)`` instead: that is restored as
+        it was (state, then ``mj_forward``).
     :return: The environment.
     """
     import mujoco
 
     env = cls(*args, **kwargs)
     env.__dict__.update(attributes)
-    mujoco.mj_setState(env.model, env.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
-    mujoco.mj_forward(env.model, env.data)
+    if isinstance(data, mujoco.MjData):
+        mujoco.mj_copyData(env.data, env.model, data)
+    else:
+        mujoco.mj_setState(env.model, env.data, data, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(env.model, env.data)
     return env
 
 
@@ -151,14 +158,9 @@ class _EnvPickler(cloudpickle.Pickler):
 
     def reducer_override(self, obj: Any) -> Any:
         if isinstance(obj, MujocoEnv):
-            import mujoco
-
-            size = mujoco.mj_stateSize(obj.model, mujoco.mjtState.mjSTATE_INTEGRATION)
-            state = np.empty(size, dtype=np.float64)
-            mujoco.mj_getState(obj.model, obj.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
             skip = ("model", "data", "mujoco_renderer")
             attributes = {key: value for key, value in obj.__dict__.items() if key not in skip}
-            return _restore_mujoco_env, (type(obj), obj._ezpickle_args, obj._ezpickle_kwargs, attributes, state)
+            return _restore_mujoco_env, (type(obj), obj._ezpickle_args, obj._ezpickle_kwargs, attributes, obj.data)
         return super().reducer_override(obj)
 
 

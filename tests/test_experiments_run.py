@@ -178,8 +178,12 @@ def test_resume_with_other_arguments_is_an_error(tmp_path):
     assert "cannot resume" in other.stderr and "n_timesteps" in other.stderr
 
 
-def test_mujoco_env_snapshot_continues_exactly(tmp_path):
-    """Point-Circle (MuJoCo): the pickled training environment steps on exactly as the original."""
+@pytest.mark.parametrize("env_id", ["PointCircle-v0", "AntSafe-v0"])
+def test_mujoco_env_snapshot_continues_exactly(env_id, tmp_path):
+    """
+    A MuJoCo task: the pickled training environment steps on exactly as the original, rewards included. Ant-Safe's
+    first reward after the snapshot reads the torso position that the last step computed before it integrated.
+    """
     import io
 
     from stable_baselines3.common.env_util import make_vec_env
@@ -187,11 +191,12 @@ def test_mujoco_env_snapshot_continues_exactly(tmp_path):
     import sb3_lyapunov  # noqa: F401  (registers the environments)
     from sb3_lyapunov.rl_zoo.wrappers import monitor_episode_cost
 
-    env = make_vec_env("PointCircle-v0", seed=1, monitor_dir=str(tmp_path), wrapper_class=monitor_episode_cost)
+    env = make_vec_env(env_id, seed=1, monitor_dir=str(tmp_path), wrapper_class=monitor_episode_cost)
     env.reset()
     rng = np.random.default_rng(0)
-    for _ in range(100):  # into the second episode (65 steps each)
-        env.step(rng.uniform(-1, 1, (1, 2)))
+    n_actions = env.action_space.shape[0]
+    for _ in range(100):  # into the second episode (Point-Circle: 65 steps each; the ant falls within 100)
+        env.step(rng.uniform(-1, 1, (1, n_actions)))
     buffer = io.BytesIO()
     resumable_train._EnvPickler(buffer).dump(env)
     buffer.seek(0)
@@ -200,7 +205,7 @@ def test_mujoco_env_snapshot_continues_exactly(tmp_path):
     assert copy.envs[0].unwrapped is not env.envs[0].unwrapped
     episodes = 0
     for _ in range(200):
-        action = rng.uniform(-1, 1, (1, 2))
+        action = rng.uniform(-1, 1, (1, n_actions))
         (obs_a, reward_a, done_a, (info_a,)), (obs_b, reward_b, done_b, (info_b,)) = env.step(action), copy.step(action)
         assert np.array_equal(obs_a, obs_b) and np.array_equal(reward_a, reward_b) and np.array_equal(done_a, done_b)
         for info in (info_a, info_b):
@@ -208,6 +213,25 @@ def test_mujoco_env_snapshot_continues_exactly(tmp_path):
         np.testing.assert_equal(info_a, info_b)
         episodes += int(done_a[0])
     assert episodes >= 2
+
+
+def test_a_checkpoint_holding_the_integration_state_alone_still_restores():
+    """Checkpoints written before the whole ``MjData`` was kept hold ``mj_getState(..., mjSTATE_INTEGRATION)``."""
+    import gymnasium as gym
+    import mujoco
+
+    import sb3_lyapunov  # noqa: F401  (registers the environments)
+
+    env = gym.make("HalfCheetahSafe-v0").unwrapped
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    state = np.empty(mujoco.mj_stateSize(env.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(env.model, env.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    attributes = {k: v for k, v in env.__dict__.items() if k not in ("model", "data", "mujoco_renderer")}
+    copy = resumable_train._restore_mujoco_env(type(env), env._ezpickle_args, env._ezpickle_kwargs, attributes, state)
+    assert np.array_equal(copy.data.qpos, env.data.qpos) and np.array_equal(copy.data.qvel, env.data.qvel)
+    assert copy.data.time == env.data.time
 
 
 def finished_run(runs: pathlib.Path, job: Any, wall: float) -> pathlib.Path:
