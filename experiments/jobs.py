@@ -354,7 +354,8 @@ def on_policy_final(
 #: off-policy comparison: budgets and seeds.
 DECIDE_STEPS = {"CartPoleSafe-v0": 100_000, "PointCircle-v0": 50_000}
 #: The final comparison beyond the toy tasks (issue #28): at least 100 000 steps, raised where SAC is still safe there.
-DECIDE_STEPS.update({"HalfCheetahSafe-v0": 100_000, "AntSafe-v0": 100_000, "QuadrotorSafe-v0": 100_000})
+#: Ant-Safe: raised to where SAC's final policy breaks the limit (a SAC probe, docs/investigations/mujoco_speed_limit.md).
+DECIDE_STEPS.update({"HalfCheetahSafe-v0": 100_000, "AntSafe-v0": 200_000, "QuadrotorSafe-v0": 100_000})
 # Bullet-Safety-Gym (experiments/hyperparams): SAC violates on most steps of both tasks from about 4 000 steps on (a
 # 20 000-step SAC probe, seed 0), so 50 000 steps leave the safe learners ten times that to learn the constraint.
 DECIDE_STEPS.update({"SafetyBallRun-v0": 50_000, "SafetyCarRun-v0": 50_000})
