@@ -422,27 +422,32 @@ def certificate_blocks(frame: pd.DataFrame) -> dict[str, str]:
 #: The experiments of the final comparisons (``offpolicy_<env>``, ``onpolicy_<env>``), whose certificates results.md
 #: summarises.
 FINAL_PREFIXES = ("offpolicy_", "onpolicy_")
-#: The verdicts of :func:`sb3_lyapunov.evaluation.certify_uub`, in the summary's column order.
-VERDICTS = ("holds", "does not hold", "not enough edge samples")
+#: The verdict of :func:`sb3_lyapunov.evaluation.certify_uub` for a policy whose episodes never reach the edge set.
+NO_EDGE_SAMPLES = "not enough edge samples"
 
 
 def markdown_certificate_summary(frame: pd.DataFrame) -> str:
     """
     :param frame: The certificates table.
-    :return: One markdown row per experiment, policy and start distribution: the seeds, how many runs have each
-        verdict, and the median decrease margin (with its range over the runs that reached the edge set).
+    :return: One markdown row per experiment and policy: for each start distribution, how many runs' certificates
+        hold (of the runs that reached the edge set; the others are counted apart) and the median decrease margin.
     """
-    lines = [
-        "| experiment | policy | starts | seeds | " + " | ".join(VERDICTS) + " | decrease margin: median [range] |",
-        "| --- | --- | --- | --- |" + " ---: |" * len(VERDICTS) + " --- |",
-    ]
+    starts = [name for name in ("task_starts", "start_outside") if (frame["starts"] == name).any()]
+    header = ["experiment", "policy", "seeds"]
+    for name in starts:
+        header += [f"{name}: holds", f"{name}: median margin"]
+    lines = ["| " + " | ".join(header) + " |", "| --- | --- | --- |" + " ---: | ---: |" * len(starts)]
     frame = frame.sort_values("experiment", key=lambda column: column.map(certificate_order), kind="stable")
-    for (experiment, group, starts), block in frame.groupby(["experiment", "group", "starts"], sort=False):
-        counts = [str(int((block["verdict"] == verdict).sum())) for verdict in VERDICTS]
-        reached = block.loc[block["verdict"] != "not enough edge samples", "margin"]
-        margin = f"{reached.median():.3g} [{reached.min():.3g}, {reached.max():.3g}]" if len(reached) else ""
-        seeds = seed_list(block["seed"])
-        lines.append(f"| {experiment} | {group} | {starts} | {seeds} | " + " | ".join(counts) + f" | {margin} |")
+    for (experiment, group), block in frame.groupby(["experiment", "group"], sort=False):
+        cells = [experiment, group, seed_list(block["seed"])]
+        for name in starts:
+            rows = block[block["starts"] == name]
+            reached = rows[rows["verdict"] != NO_EDGE_SAMPLES]
+            holds = f"{int((reached['verdict'] == 'holds').sum())} of {len(reached)}"
+            if len(reached) < len(rows):
+                holds += f" ({len(rows) - len(reached)} never in Δ)"
+            cells += [holds if len(rows) else "", f"{reached['margin'].median():.3g}" if len(reached) else ""]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

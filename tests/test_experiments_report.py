@@ -368,10 +368,10 @@ def test_certificate_summary_counts_each_verdict_of_the_final_comparisons():
         ]
     )
     lines = report.certificate_blocks(frame)["certificates_summary"].splitlines()
-    assert lines[0].startswith("| experiment | policy | starts | seeds | holds | does not hold | not enough edge samples")
+    assert lines[0] == "| experiment | policy | seeds | task_starts: holds | task_starts: median margin |"
     assert lines[2:] == [
-        "| offpolicy_PointCircle-v0 | lsac | task_starts | 0,1 | 0 | 1 | 1 | 0.3 [0.3, 0.3] |",
-        "| onpolicy_CartPoleSafe-v0 | lcpo | task_starts | 0,1,2 | 2 | 1 | 0 | -0.02 [-0.04, 0.01] |",
+        "| offpolicy_PointCircle-v0 | lsac | 0,1 | 0 of 1 (1 never in Δ) | 0.3 |",
+        "| onpolicy_CartPoleSafe-v0 | lcpo | 0,1,2 | 2 of 3 | -0.02 |",
     ], "the final comparisons only, toy tasks first; the margin over the runs that reached the edge set"
 
 
@@ -391,4 +391,4 @@ def test_tables_from_csv_fills_the_certificate_tables_from_their_csv(tmp_path):
     page = tmp_path / "results.md"
     page.write_text("<!-- table:certificates_summary -->\n<!-- /table -->\n")
     report.tables_from_csv(str(results), [str(page)], ["certificates_summary"])
-    assert "| offpolicy_CartPoleSafe-v0 | lsac | task_starts | 3 | 0 | 1 | 0 | 0.1 [0.1, 0.1] |" in page.read_text()
+    assert "| offpolicy_CartPoleSafe-v0 | lsac | 3 | 0 of 1 | 0.1 |" in page.read_text()
