@@ -13,8 +13,9 @@ number of identical workers, on one machine or many, pull the trials, run their 
   ``runs.csv`` row and the archive) and records it (``study.tell``: the final deterministic return, or ``FAIL``).
 - A worker that dies stops beating; once its trial's heartbeat is older than ``grace_period``, the next worker's
   ``optuna.storages.fail_stale_trials`` marks it ``FAIL`` and ``RetryHeartbeatStaleTrialCallback`` enqueues a copy
-  (same user attributes), which a worker pulls and resumes from the job's last checkpoint. The training and evaluation
-  processes of a worker die with it (``PR_SET_PDEATHSIG``), so a retried job never runs twice at once.
+  (same user attributes), which the next worker pulls before the other waiting jobs and resumes from the job's last
+  checkpoint. The training and evaluation processes of a worker die with it (``PR_SET_PDEATHSIG``), so a retried job
+  never runs twice at once.
 - A worker stops when the study has no ``WAITING`` and no ``RUNNING`` trial (while another worker's job runs, it
   waits, to take the job over if that worker dies).
 
@@ -154,12 +155,15 @@ def enqueue(study: optuna.Study, jobs: Iterable[Job], settings: dict[str, Any]) 
 def pop(study: optuna.Study, storage: optuna.storages.BaseStorage) -> FrozenTrial | None:
     """
     Take the first ``WAITING`` trial (``WAITING`` -> ``RUNNING``, as ``study.ask()`` does; atomic in the storage).
+    The retries of dead workers' jobs come first: Optuna enqueues a retry after the jobs already waiting, but a retried
+    job resumes from its checkpoint, so running it first finishes its row soonest.
 
     :param study: The study.
     :param storage: Its storage.
     :return: The trial, now ``RUNNING`` and this worker's, or None if none is waiting.
     """
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+    waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+    for trial in sorted(waiting, key=lambda waiting_trial: "failed_trial" not in waiting_trial.system_attrs):
         try:
             if storage.set_trial_state_values(trial._trial_id, state=TrialState.RUNNING):
                 return storage.get_trial(trial._trial_id)

@@ -94,6 +94,26 @@ def test_a_finished_job_is_never_run_again(tmp_path):
     assert queue.enqueue(study, [failed], SETTINGS) == ["grid/sac_seed3: queued"]
 
 
+def test_a_dead_workers_job_is_pulled_before_the_jobs_waiting(tmp_path):
+    url = queue.default_storage(str(tmp_path))
+    storage = queue.make_storage(url, heartbeat_interval=1, grace_period=1)
+    study = queue.open_study(storage, "grid")
+    queue.enqueue(study, jobs(3), SETTINGS)
+    dead = queue.pop(study, storage)
+    assert dead is not None and dead.user_attrs["job_key"] == "grid/sac_seed0"
+    storage.record_heartbeat(dead._trial_id)  # then its worker dies: no heartbeat after this one
+    time.sleep(2.0)
+    queue.fail_stale_trials(study)
+    assert [t.state for t in study.get_trials()] == [TrialState.FAIL] + [TrialState.WAITING] * 3
+    order = [queue.pop(study, storage) for _ in range(3)]
+    assert [(t.number, t.user_attrs["job_key"]) for t in order if t is not None] == [
+        (3, "grid/sac_seed0"),  # the retry, enqueued last, comes first
+        (1, "grid/sac_seed1"),
+        (2, "grid/sac_seed2"),
+    ]
+    assert order[0].system_attrs["failed_trial"] == 0 and queue.pop(study, storage) is None
+
+
 def test_the_runner_skips_jobs_with_a_result_and_queues_the_others(tmp_path, monkeypatch, capsys):
     from experiments import run as run_py
 
