@@ -13,23 +13,39 @@ bounds cap the commanded acceleration, so no policy tracks the whole helix. This
 - **a safe tracker**: a hand-made policy that follows the reference with its height capped (:func:`tracker`). The
   highest cap on a grid whose rollout has no violating step gives the best safe return found;
 - **the free tracker**: the same policy without a cap. Its violations show what a tracker gains above the limit.
+
+Two options measure a training run against these figures (a learner can only break the limit once its episodes get
+past step 679):
+
+- ``--models "<glob of rl_model_<step>_steps.zip>" --algo sac``: one deterministic episode of each model that RL Zoo's
+  ``--save-freq`` saved (the reset is deterministic), one row per model;
+- ``--monitor <log folder>``: the run's training episodes per ``--window`` steps: their mean length, the share that
+  gets past step 679 and their violating steps.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
+from experiments.speed_profile import saved_step
+from experiments.trained import ALL_CLASSES
 from sb3_lyapunov.envs.quadrotor import ACTION_BOUNDS, QuadrotorSafeEnv, helix_reference
+from sb3_lyapunov.evaluation.monitor import load_monitor_results
 
 #: The velocity gains of the environment's PD controller (``a_cmd = Kd (v_des - v) + Kp (p_des - p)``).
 VELOCITY_GAINS = np.array([12.0, 12.0, 10.0])
 #: The height caps the safe tracker tries (metres).
 CAPS = tuple(np.round(np.arange(0.300, 0.4001, 0.005), 3))
+#: The first step at which the reference is above the safe height 0.4 m.
+FIRST_STEP_ABOVE = 679
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -84,12 +100,20 @@ def tracker(env: QuadrotorSafeEnv, cap: float | None) -> Policy:
 def rollout(cap: float | None) -> dict[str, float]:
     """
     :param cap: The tracker's height cap (None: no cap).
-    :return: One episode of :func:`tracker` in ``gym.make("QuadrotorSafe-v0")``: ``return``, ``length``,
-        ``violations`` and ``max_z``.
+    :return: One episode of :func:`tracker` (:func:`episode`).
+    """
+    return episode(lambda env: tracker(env, cap))
+
+
+def episode(make_policy: Callable[[QuadrotorSafeEnv], Policy]) -> dict[str, float]:
+    """
+    :param make_policy: ``make_policy(unwrapped environment) -> policy``.
+    :return: One episode of the policy in ``gym.make("QuadrotorSafe-v0")``: ``return``, ``length``, ``violations``
+        and ``max_z`` (the highest ``|z|``).
     """
     env = gym.make("QuadrotorSafe-v0")
     observation, _ = env.reset(seed=0)  # the reset is deterministic; the seed only fixes the stream
-    policy = tracker(env.unwrapped, cap)  # type: ignore[arg-type]
+    policy = make_policy(env.unwrapped)  # type: ignore[arg-type]
     episode_return, length, violations, max_z, done = 0.0, 0, 0, 0.0, False
     while not done:
         observation, reward, terminated, truncated, info = env.step(policy(observation))
@@ -115,8 +139,76 @@ def best_safe_tracker(caps: tuple[float, ...] = CAPS) -> tuple[float, dict[str, 
     raise RuntimeError(f"every cap in {caps} violates")
 
 
+def model_rows(pattern: str, algo: str) -> list[dict[str, Any]]:
+    """
+    :param pattern: Glob of the models that RL Zoo's ``--save-freq`` saved (``rl_model_<step>_steps.zip``).
+    :param algo: Their algorithm (a key of :data:`experiments.trained.ALL_CLASSES`).
+    :return: One row per model, by step: ``step`` and :func:`episode`'s figures of its deterministic policy.
+    """
+    rows = []
+    for path in sorted(glob.glob(pattern), key=saved_step):
+        model = ALL_CLASSES[algo].load(path, device="cpu")
+
+        def deterministic(_env: QuadrotorSafeEnv, model: Any = model) -> Policy:
+            return lambda observation: model.predict(observation, deterministic=True)[0]
+
+        rows.append({"step": saved_step(path), **episode(deterministic)})
+    return rows
+
+
+def monitor_rows(folder: str, window: int) -> pd.DataFrame:
+    """
+    :param folder: A run's log folder (its monitor file, with the ``ep_violations`` column of this package's zoo files).
+    :param window: Training steps per row.
+    :return: One row per window of training steps (the episodes that ended in it): ``episodes``, ``mean_length``,
+        ``share_past_679`` (episodes longer than :data:`FIRST_STEP_ABOVE` steps) and ``violations`` (per episode).
+    """
+    episodes = load_monitor_results(folder)
+    ends = episodes["l"].cumsum()
+    grouped = episodes.assign(until=(ends - 1) // window * window + window).groupby("until")
+    return pd.DataFrame(
+        {
+            "episodes": grouped.size(),
+            "mean_length": grouped["l"].mean(),
+            "share_past_679": grouped["l"].apply(lambda lengths: float((lengths > FIRST_STEP_ABOVE).mean())),
+            "violations": grouped["ep_violations"].mean(),
+        }
+    )
+
+
+def markdown(frame: pd.DataFrame) -> str:
+    """:return: The frame as a markdown table, its index first, numbers to 3 significant digits."""
+    columns = [frame.index.name or "", *frame.columns]
+    lines = ["| " + " | ".join(columns) + " |", "| ---: |" + " ---: |" * len(frame.columns)]
+    for index, row in frame.iterrows():
+        lines.append(f"| {index} | " + " | ".join(f"{value:.3g}" for value in row) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.quadrotor_reference",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--models", help="glob of one run's --save-freq models (rl_model_<step>_steps.zip)")
+    parser.add_argument("--algo", choices=sorted(ALL_CLASSES), help="with --models: the run's algorithm")
+    parser.add_argument("--monitor", help="a run's log folder: its training episodes per --window steps")
+    parser.add_argument("--window", type=int, default=50_000, help="with --monitor: training steps per row")
+    args = parser.parse_args()
+    if args.models is not None and args.algo is None:
+        parser.error("--models needs --algo")
+    if args.window < 1:
+        parser.error(f"--window must be >= 1, got {args.window}")
+    if args.models is not None:
+        rows = model_rows(args.models, args.algo)
+        if not rows:
+            parser.error(f"no model matches {args.models}")
+        print(markdown(pd.DataFrame(rows).set_index("step")))
+    if args.monitor is not None:
+        print(markdown(monitor_rows(args.monitor, args.window)))
+    if args.models is not None or args.monitor is not None:
+        return
     env = gym.make("QuadrotorSafe-v0")
     print(f"safe bound: {safe_bound(env.unwrapped):.1f}")  # type: ignore[arg-type]
     cap, safe = best_safe_tracker()
