@@ -290,8 +290,7 @@ class CheckpointCallback(BaseCallback):
         tmp = folder + ".tmp"
         shutil.rmtree(tmp, ignore_errors=True)
         os.makedirs(tmp)
-        # "learn": a resumed run's model.learn with reset_num_timesteps=False (ResumableExperimentManager.learn).
-        self.model.save(os.path.join(tmp, "model.zip"), exclude=["learn"])
+        self.model.save(os.path.join(tmp, "model.zip"))
         if isinstance(self.model, OffPolicyAlgorithm):
             self.model.save_replay_buffer(os.path.join(tmp, "replay_buffer.pkl"))
         with open(os.path.join(tmp, "state.pkl"), "wb") as file:
@@ -501,13 +500,19 @@ class ResumableExperimentManager(ExperimentManager):
         if self.resume is None:
             super().learn(model)
             return
-        # The zoo calls model.learn(n_timesteps): go on for the remaining steps, with the step counter kept.
+        # The zoo calls model.learn(n_timesteps): go on for the remaining steps, with the step counter kept. The
+        # instance's learn is left out of every save (the zoo's --save-freq models too): it holds the model itself.
         self.n_timesteps -= model.num_timesteps
         model.learn = functools.partial(type(model).learn, model, reset_num_timesteps=False)  # type: ignore[method-assign]
+        excluded = model._excluded_save_params
+        model._excluded_save_params = lambda: [*excluded(), "learn", "_excluded_save_params"]  # type: ignore[method-assign]
+        # The zoo's callbacks count their calls (--save-freq, --eval-freq): count on from the resumed step.
+        for callback in self.callbacks:
+            callback.n_calls = model.num_timesteps // model.n_envs
         try:
             super().learn(model)
         finally:
-            del model.learn
+            del model.learn, model._excluded_save_params
             self.n_timesteps += model.num_timesteps
 
     def save_trained_model(self, model: BaseAlgorithm) -> None:

@@ -67,16 +67,20 @@ CASES = {
 }
 
 
-def train(folder: pathlib.Path, case: str, checkpoint_every: int, kill_at: int = 0) -> subprocess.CompletedProcess:
+def train(
+    folder: pathlib.Path, case: str, checkpoint_every: int, kill_at: int = 0, extra: tuple[str, ...] = ()
+) -> subprocess.CompletedProcess:
     """
     :param folder: Working directory (the zoo's ``-f logs`` goes there).
     :param case: A key of ``CASES``.
     :param checkpoint_every: ``--checkpoint-every``.
     :param kill_at: SIGKILL the run at this step (0: never).
+    :param extra: More arguments of ``rl_zoo3.train``.
     :return: The finished process.
     """
     zoo_args, params = CASES[case][:2]
     args = [*zoo_args, "--seed", "3", "-f", "logs", "--eval-freq", "-1", "--num-threads", "1", "--save-replay-buffer"]
+    args += list(extra)
     args += ["--checkpoint-every", str(checkpoint_every), "-params", *params]
     code = CHILD.format(kill_at=kill_at)
     folder.mkdir(exist_ok=True)
@@ -164,6 +168,27 @@ def test_killed_and_resumed_run_equals_uninterrupted_run(case, tmp_path):
     train_columns = [c for c in progress_a.columns if c.startswith(("train/", "rollout/")) and "learning_rate" not in c]
     assert train_columns
     pd.testing.assert_frame_equal(progress_a[train_columns], progress_b[train_columns])
+
+
+def test_a_resumed_run_saves_the_zoos_save_freq_models_of_the_uninterrupted_run(tmp_path):
+    # Killed at 380 after the checkpoint of step 300; RL Zoo's --save-freq 200 saves at 200, then at 400 after the resume.
+    every, kill_at, _ = CASES["lsac-cartpole"][2:]
+    extra = ("--save-freq", "200")
+    assert train(tmp_path / "straight", "lsac-cartpole", 0, extra=extra).returncode == 0
+    assert train(tmp_path / "resumed", "lsac-cartpole", every, kill_at=kill_at, extra=extra).returncode == -signal.SIGKILL
+    resumed = train(tmp_path / "resumed", "lsac-cartpole", every, extra=extra)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    names = {
+        folder: sorted(p.name for p in run_folder(tmp_path / folder, "lsac-cartpole").glob("rl_model_*"))
+        for folder in ("straight", "resumed")
+    }
+    assert names["straight"] == names["resumed"] == ["rl_model_200_steps.zip", "rl_model_400_steps.zip"]
+    from sb3_lyapunov import LSAC
+
+    saved = [LSAC.load(run_folder(tmp_path / f, "lsac-cartpole") / "rl_model_400_steps.zip", device="cpu") for f in names]
+    assert saved[0].num_timesteps == saved[1].num_timesteps == 400
+    assert "learn" not in vars(saved[1]) and "_excluded_save_params" not in vars(saved[1]), "the resume's patches"
+    tensors_equal(saved[0].get_parameters(), saved[1].get_parameters(), "the model of step 400")
 
 
 def test_resume_with_other_arguments_is_an_error(tmp_path):
