@@ -37,6 +37,7 @@ import pandas as pd
 import sb3_lyapunov  # noqa: F401  (registers the environments)
 from experiments.speed_profile import saved_step
 from experiments.trained import ALL_CLASSES
+from experiments.training_course import by_window, markdown
 from sb3_lyapunov.envs.quadrotor import ACTION_BOUNDS, QuadrotorSafeEnv, helix_reference
 from sb3_lyapunov.evaluation.monitor import load_monitor_results
 
@@ -163,9 +164,7 @@ def monitor_rows(folder: str, window: int) -> pd.DataFrame:
     :return: One row per window of training steps (the episodes that ended in it): ``episodes``, ``mean_length``,
         ``share_past_679`` (episodes longer than :data:`FIRST_STEP_ABOVE` steps) and ``violations`` (per episode).
     """
-    episodes = load_monitor_results(folder)
-    ends = episodes["l"].cumsum()
-    grouped = episodes.assign(until=(ends - 1) // window * window + window).groupby("until")
+    grouped = by_window(load_monitor_results(folder), window)
     return pd.DataFrame(
         {
             "episodes": grouped.size(),
@@ -174,15 +173,6 @@ def monitor_rows(folder: str, window: int) -> pd.DataFrame:
             "violations": grouped["ep_violations"].mean(),
         }
     )
-
-
-def markdown(frame: pd.DataFrame) -> str:
-    """:return: The frame as a markdown table, its index first, numbers to 3 significant digits."""
-    columns = [frame.index.name or "", *frame.columns]
-    lines = ["| " + " | ".join(columns) + " |", "| ---: |" + " ---: |" * len(frame.columns)]
-    for index, row in frame.iterrows():
-        lines.append(f"| {index} | " + " | ".join(f"{value:.3g}" for value in row) + " |")
-    return "\n".join(lines)
 
 
 def main() -> None:
