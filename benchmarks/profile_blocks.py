@@ -27,12 +27,11 @@ import gymnasium as gym
 import stable_baselines3.sac.sac as sb3_sac
 import torch as th
 from stable_baselines3 import SAC
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 import sb3_lyapunov.common.safe_sac as safe_sac
 from sb3_lyapunov import LSAC, SSAC
 
-ALGOS: dict[str, type[OffPolicyAlgorithm]] = {"sac": SAC, "lsac": LSAC, "ssac": SSAC}
+ALGOS: dict[str, type[SAC]] = {"sac": SAC, "lsac": LSAC, "ssac": SSAC}
 #: Operators counted as matrix products.
 MATMULS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
 
@@ -78,7 +77,7 @@ class NestedTimer:
         setattr(owner, attribute, timed)
 
 
-def instrument(model: OffPolicyAlgorithm, timer: NestedTimer) -> None:
+def instrument(model: SAC, timer: NestedTimer) -> None:
     """
     :param model: A SAC, LSAC or SSAC model.
     :param timer: Where its blocks' times go.
@@ -125,7 +124,7 @@ def global_blocks(timer: NestedTimer) -> Iterator[None]:
             setattr(owner, attribute, original)
 
 
-def matmul_ms(model: OffPolicyAlgorithm, steps: int, batch_size: int) -> float:
+def matmul_ms(model: SAC, steps: int, batch_size: int) -> float:
     """
     :param model: A model that has started learning.
     :param steps: Gradient steps to profile.

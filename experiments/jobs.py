@@ -448,8 +448,11 @@ def final_pair(
         if label in variants:
             variant = variants[label]
             train_env_kwargs = variant.train_env_kwargs or job.train_env_kwargs
-            changed = {"hyperparams": variant.hyperparams, "train_env_kwargs": train_env_kwargs}
-            jobs.append(dataclasses.replace(job, experiment=experiment, group=label, **changed))
+            jobs.append(
+                dataclasses.replace(
+                    job, experiment=experiment, group=label, hyperparams=variant.hyperparams, train_env_kwargs=train_env_kwargs
+                )
+            )
     return jobs
 
 

@@ -35,8 +35,8 @@ from sb3_lyapunov.evaluation import evaluate_safety
 
 #: LCPO's formulations and the CPO baseline by name (``variants/lcpo_screen.yml``).
 FORMULATIONS = load_variants("lcpo_screen")
-COLUMNS = ("env", "formulation", "seed", "steps", "recovery", "recovery_last10", "alpha3_end", "train_eps", "viol_eps")
-COLUMNS += ("train_return", "eval_return", "eval_violations", "wall_s")
+COLUMNS: tuple[str, ...] = ("env", "formulation", "seed", "steps", "recovery", "recovery_last10", "alpha3_end")
+COLUMNS += ("train_eps", "viol_eps", "train_return", "eval_return", "eval_violations", "wall_s")
 
 
 class DualCases(BaseCallback):
@@ -79,6 +79,7 @@ def screen_run(env_id: str, formulation: str, seed: int, n_steps: int, iteration
     wall = time.perf_counter() - start
     cases._on_rollout_start()  # the last update's case
     violations = np.array(model.cost_tracker.episode_violations)
+    assert model.ep_info_buffer is not None  # set up by learn()
     returns = [info["r"] for info in model.ep_info_buffer][-10:]
     eval_env = Monitor(gym.make(env_id))
     eval_env.reset(seed=10_000 + seed)

@@ -116,7 +116,7 @@ def main() -> None:
     th.set_num_threads(1)
     for spec, model in trained_models(args.runs, args.experiment, "PointCircle-v0", args.groups):
         episode = start_episode(model, gym.make("PointCircle-v0", **spec["env_kwargs"]), seed=10_000 + spec["seed"])
-        profile = action_profile(model, PROBE_X)
+        profile = action_profile(model, list(PROBE_X))
         changes = sign_changes(list(PROBE_X), list(profile[:, 0]))
         print(
             f"{spec['group']} seed {spec['seed']}: return {episode['return']:.1f}, {episode['violations']} violating steps, "

@@ -22,9 +22,10 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_lyapunov  # noqa: F401  (registers the environments)
+from sb3_lyapunov.envs.point_circle import PointCircleEnv
 
 
-def rollout(actions: np.ndarray, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
+def rollout(actions: np.ndarray, env: PointCircleEnv) -> tuple[np.ndarray, np.ndarray]:
     """
     The environment's kinematics for a batch of open-loop sequences (see ``PointCircleEnv.step``).
 
@@ -49,7 +50,7 @@ def rollout(actions: np.ndarray, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cross_entropy(
-    env: gym.Env, seed: int, horizon: int, population: int, elites: int, iterations: int, margin: float
+    env: PointCircleEnv, seed: int, horizon: int, population: int, elites: int, iterations: int, margin: float
 ) -> np.ndarray:
     """
     :return: The best safe open-loop sequence found, shape ``(horizon, 2)``.
@@ -84,10 +85,13 @@ def main() -> None:
     parser.add_argument("--margin", type=float, default=0.01, help="metres kept from the corridor's edge")
     args = parser.parse_args()
     env = gym.make("PointCircle-v0")
+    assert env.spec is not None and env.spec.max_episode_steps is not None  # a registered, time-limited task
     horizon = env.spec.max_episode_steps
+    task = env.unwrapped
+    assert isinstance(task, PointCircleEnv)
     returns = []
     for seed in args.seeds:
-        actions = cross_entropy(env.unwrapped, seed, horizon, args.population, args.elites, args.iterations, args.margin)
+        actions = cross_entropy(task, seed, horizon, args.population, args.elites, args.iterations, args.margin)
         env.reset(seed=seed)
         total = cost = violations = 0.0
         for action in actions:

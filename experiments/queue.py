@@ -288,7 +288,9 @@ def worker(
     :param run: The job function (default :func:`experiments.run.run_job`).
     """
     if run is None:
-        from experiments.run import run_job as run
+        from experiments.run import run_job
+
+        run = run_job
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.time() if start is None else start
     storage = make_storage(url, heartbeat_interval, grace_period)

@@ -151,7 +151,9 @@ def last_logged(log: pd.DataFrame, key: str) -> float:
     :param key: A logger key.
     :return: Its last value, or NaN if it was never logged.
     """
-    values = log[key].dropna() if key in log else ()
+    if key not in log:
+        return math.nan
+    values = log[key].dropna()
     return float(values.iloc[-1]) if len(values) else math.nan
 
 
@@ -166,7 +168,7 @@ def training_diagnostics(result: dict[str, Any]) -> dict[str, float]:
         ``train/lambda_at_max``: LSAC's share of updates with the multiplier at its bound).
     """
     log = training_log(result)
-    cases = log["train/dual_case"].dropna() if "train/dual_case" in log else ()
+    cases = log["train/dual_case"].dropna() if "train/dual_case" in log else pd.Series(dtype=float)
     recovery = float((cases == int(DualCase.RECOVERY)).mean()) if len(cases) else last_logged(log, "train/recovery_fraction")
     return {
         "train_recovery_fraction": recovery,

@@ -55,6 +55,7 @@ import numpy as np
 import torch as th
 import yaml
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.utils import EzPickle
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import unwrap_wrapper
@@ -117,7 +118,19 @@ def monitors(env: VecEnv) -> list[Monitor]:
     :return: The ``Monitor`` of each of its environments.
     """
     found = [unwrap_wrapper(sub_env, Monitor) for sub_env in training_environments(env).envs]
-    return [monitor for monitor in found if monitor is not None]
+    return [monitor for monitor in found if isinstance(monitor, Monitor)]
+
+
+def results_writers(env: VecEnv) -> list[ResultsWriter]:
+    """
+    :param env: A training environment.
+    :return: The results writer of each of its monitors (the zoo's monitors all write a file).
+    :raises ValueError: If a monitor writes no file: a resumed run could not append to it.
+    """
+    writers = [monitor.results_writer for monitor in monitors(env)]
+    if any(writer is None for writer in writers):
+        raise ValueError("every Monitor of a resumable run needs a monitor file (Monitor(env, filename=...))")
+    return [writer for writer in writers if writer is not None]
 
 
 def _restore_mujoco_env(cls: type, args: tuple, kwargs: dict[str, Any], attributes: dict[str, Any], data: Any) -> Any:
@@ -157,7 +170,7 @@ class _EnvPickler(cloudpickle.Pickler):
         return os.path.realpath(obj.file_handler.name) if isinstance(obj, ResultsWriter) else None
 
     def reducer_override(self, obj: Any) -> Any:
-        if isinstance(obj, MujocoEnv):
+        if isinstance(obj, MujocoEnv) and isinstance(obj, EzPickle):  # gymnasium's MuJoCo tasks are both
             skip = ("model", "data", "mujoco_renderer")
             attributes = {key: value for key, value in obj.__dict__.items() if key not in skip}
             return _restore_mujoco_env, (type(obj), obj._ezpickle_args, obj._ezpickle_kwargs, attributes, obj.data)
@@ -327,9 +340,9 @@ def file_sizes(model: BaseAlgorithm, run_folder: str) -> dict[str, int]:
     env = model.get_env()
     assert env is not None
     sizes = {}
-    for monitor in monitors(env):
-        monitor.results_writer.file_handler.flush()
-        path = os.path.realpath(monitor.results_writer.file_handler.name)
+    for writer in results_writers(env):
+        writer.file_handler.flush()
+        path = os.path.realpath(writer.file_handler.name)
         sizes[os.path.relpath(path, os.path.realpath(run_folder))] = os.path.getsize(path)
     return sizes
 
@@ -447,8 +460,9 @@ class ResumableExperimentManager(ExperimentManager):
         model = ALGOS[self.algo].load(os.path.join(self.resume, "model.zip"), env=env, device=self.device, force_reset=False)
         replay_buffer = os.path.join(self.resume, "replay_buffer.pkl")
         if os.path.exists(replay_buffer):
+            assert isinstance(model, OffPolicyAlgorithm)  # only off-policy checkpoints save a replay buffer
             model.load_replay_buffer(replay_buffer, truncate_last_traj=False)
-        writers = {os.path.realpath(m.results_writer.file_handler.name): m.results_writer for m in monitors(env)}
+        writers = {os.path.realpath(writer.file_handler.name): writer for writer in results_writers(env)}
         with open(os.path.join(self.resume, "state.pkl"), "rb") as file:
             state = _EnvUnpickler(file, writers).load()
         if state["num_timesteps"] != model.num_timesteps:
@@ -536,7 +550,7 @@ def main(argv: Sequence[str] | None = None, extra_callbacks: Sequence[BaseCallba
             super().create_callbacks()
             self.callbacks.extend(extra_callbacks)
 
-    rl_zoo3.train.ExperimentManager = functools.partial(Manager, checkpoint_every=args.checkpoint_every)  # type: ignore[misc]
+    rl_zoo3.train.ExperimentManager = functools.partial(Manager, checkpoint_every=args.checkpoint_every)  # type: ignore[misc,assignment]
     sys.argv = [sys.argv[0], *zoo_args]
     rl_zoo3.train.train()
 

@@ -201,8 +201,9 @@ def train_command(job: Job, log_folder: str, checkpoint_every: int = CHECKPOINT_
     command = [sys.executable, "-m", "experiments.resumable_train"]
     command += ["--checkpoint-every", str(checkpoint_every), "--algo", job.algo, "--env", job.env_id]
     command += ["-n", str(job.steps), "--seed", str(job.seed), "-f", log_folder, "--eval-freq", "-1", "--num-threads", "1"]
-    if env_package(job.env_id):
-        command += ["--gym-packages", env_package(job.env_id), "-conf", str(THIRD_PARTY_HYPERPARAMS / f"{job.algo}.yml")]
+    package = env_package(job.env_id)
+    if package is not None:
+        command += ["--gym-packages", package, "-conf", str(THIRD_PARTY_HYPERPARAMS / f"{job.algo}.yml")]
     env_kwargs = {**dict(job.env_kwargs), **dict(job.train_env_kwargs)}
     if env_kwargs:
         command += ["--env-kwargs", *[f"{key}:{value!r}" for key, value in env_kwargs.items()]]
@@ -445,8 +446,9 @@ def evaluate(job_dir: str) -> None:
         spec = json.load(file)
     model = ALL_CLASSES[spec["algo"]].load(spec["model_path"], device="cpu")
     env_id, env_kwargs, seed = spec["env_id"], spec["env_kwargs"], spec["seed"]
-    if env_package(env_id):
-        importlib.import_module(env_package(env_id))  # registers the task
+    package = env_package(env_id)
+    if package is not None:
+        importlib.import_module(package)  # registers the task
     result_path = os.path.join(job_dir, "result.json")
     result: dict[str, Any] = {"job": spec}
     if os.path.exists(result_path):  # complete an earlier evaluation: only the missing parts are run

@@ -225,7 +225,7 @@ def test_mujoco_env_snapshot_continues_exactly(env_id, tmp_path):
     buffer = io.BytesIO()
     resumable_train._EnvPickler(buffer).dump(env)
     buffer.seek(0)
-    writers = {os.path.realpath(m.results_writer.file_handler.name): m.results_writer for m in resumable_train.monitors(env)}
+    writers = {os.path.realpath(writer.file_handler.name): writer for writer in resumable_train.results_writers(env)}
     copy = resumable_train._EnvUnpickler(buffer, writers).load()
     assert copy.envs[0].unwrapped is not env.envs[0].unwrapped
     episodes = 0
