@@ -45,6 +45,11 @@ def log_folder(run: str) -> str:
     return os.path.dirname(found[0])
 
 
+def window_end(steps: pd.Series, window: int) -> pd.Series:
+    """:return: For each step count, the last step of the window of ``window`` steps that holds it."""
+    return (steps - 1) // window * window + window
+
+
 def by_window(episodes: pd.DataFrame, window: int) -> DataFrameGroupBy:
     """
     :param episodes: Training episodes in order (SB3's monitor results; ``l`` is the length).
@@ -54,8 +59,7 @@ def by_window(episodes: pd.DataFrame, window: int) -> DataFrameGroupBy:
     """
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
-    ends = episodes["l"].cumsum()
-    return episodes.assign(until=(ends - 1) // window * window + window).groupby("until")
+    return episodes.assign(until=window_end(episodes["l"].cumsum(), window)).groupby("until")
 
 
 def course(run: str, window: int) -> pd.DataFrame:
@@ -80,8 +84,8 @@ def course(run: str, window: int) -> pd.DataFrame:
         progress = pd.read_csv(progress_path)
         if LAMBDA_KEY in progress:
             logged = progress[[STEPS_KEY, LAMBDA_KEY]].dropna()
-            window_of = (logged[STEPS_KEY] - 1) // window * window + window
-            frame["lambda"] = logged.groupby(window_of)[LAMBDA_KEY].last().reindex(frame.index)
+            ends = window_end(logged[STEPS_KEY], window)
+            frame["lambda"] = logged.groupby(ends)[LAMBDA_KEY].last().reindex(frame.index)
     return frame
 
 
